@@ -1,0 +1,151 @@
+"""Pinhole cameras and rectified stereo rigs in the OpenCV convention.
+
+x points right, y down, the camera looks down +z; pixel centres sit at integer coordinates.
+This is the one module that :mod:`scenes` imports from :mod:`rangescale`.
+
+Depth and range are different things here: *depth* ``Z`` is the planar distance along the
+optical axis, *range* ``R`` the distance from the camera centre along the pixel's ray::
+
+    R = Z * sqrt(1 + ((u - cx) / fx)**2 + ((v - cy) / fy)**2)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+
+@dataclass(frozen=True)
+class PinholeCamera:
+    """Intrinsics of an undistorted pinhole camera.
+
+    Parameters
+    ----------
+    fx, fy : float
+        Focal lengths in pixels.
+    cx, cy : float
+        Principal point in pixels (OpenCV convention: the first pixel's centre is 0).
+    width, height : int
+        Image size in pixels.
+    """
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    width: int
+    height: int
+
+    def __post_init__(self) -> None:
+        for name in ("fx", "fy"):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value <= 0:
+                raise ValueError(f"`{name}` must be a positive focal length, got {value!r}")
+        for name in ("width", "height"):
+            value = getattr(self, name)
+            if int(value) != value or value <= 0:
+                raise ValueError(f"`{name}` must be a positive integer, got {value!r}")
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """Image shape ``(height, width)``."""
+        return (self.height, self.width)
+
+    @property
+    def K(self) -> NDArray[np.float64]:
+        """The 3x3 intrinsic matrix."""
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+    def ray_norm(self) -> NDArray[np.float64]:
+        """Per-pixel factor ``R / Z``, shape ``(height, width)``."""
+        u = (np.arange(self.width) - self.cx) / self.fx
+        v = (np.arange(self.height) - self.cy) / self.fy
+        return np.sqrt(1.0 + u[None, :] ** 2 + v[:, None] ** 2)
+
+    def depth_to_range(self, depth: ArrayLike) -> NDArray[np.float64]:
+        """Range along each pixel's ray from planar depth, shape ``(height, width)``."""
+        depth = self._image(depth, "depth")
+        return depth * self.ray_norm()
+
+    def range_to_depth(self, range_m: ArrayLike) -> NDArray[np.float64]:
+        """Planar depth from range along each pixel's ray, shape ``(height, width)``."""
+        range_m = self._image(range_m, "range_m")
+        return range_m / self.ray_norm()
+
+    def project(self, points: ArrayLike) -> NDArray[np.float64]:
+        """Project camera-frame points ``(N, 3)`` to pixel coordinates ``(N, 2)`` as (u, v).
+
+        Points at or behind the camera (``z <= 0``) give NaN.
+        """
+        p = np.asarray(points, dtype=np.float64)
+        if p.ndim != 2 or p.shape[1] != 3:
+            raise ValueError(f"`points` must have shape (N, 3), got {p.shape}")
+        z = p[:, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = np.where(z > 0, self.fx * p[:, 0] / z + self.cx, np.nan)
+            v = np.where(z > 0, self.fy * p[:, 1] / z + self.cy, np.nan)
+        return np.stack([u, v], axis=1)
+
+    def _image(self, values: ArrayLike, name: str) -> NDArray[np.float64]:
+        a = np.asarray(values, dtype=np.float64)
+        if a.shape != self.shape:
+            raise ValueError(f"`{name}` must have shape {self.shape}, got {a.shape}")
+        return a
+
+
+@dataclass(frozen=True)
+class StereoRig:
+    """A rectified stereo pair: two identical pinhole cameras, the right one ``baseline``
+    metres along the left camera's +x axis.
+
+    Disparity ``d = u_left - u_right = fx * baseline / Z``.
+    """
+
+    camera: PinholeCamera
+    baseline: float
+
+    def __post_init__(self) -> None:
+        if not np.isfinite(self.baseline) or self.baseline <= 0:
+            raise ValueError(f"`baseline` must be positive, got {self.baseline!r}")
+
+    @property
+    def fx(self) -> float:
+        return self.camera.fx
+
+    def disparity_to_depth(self, disparity: ArrayLike) -> NDArray[np.float64]:
+        """Planar depth ``Z = fx * B / d``; non-positive or NaN disparity gives NaN."""
+        d = np.asarray(disparity, dtype=np.float64)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.where(d > 0, self.camera.fx * self.baseline / d, np.nan)
+
+    def depth_to_disparity(self, depth: ArrayLike) -> NDArray[np.float64]:
+        """Disparity ``d = fx * B / Z``; non-positive or NaN depth gives NaN."""
+        z = np.asarray(depth, dtype=np.float64)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.where(z > 0, self.camera.fx * self.baseline / z, np.nan)
+
+
+def range_from_disparity(disparity: ArrayLike, rig: StereoRig) -> NDArray[np.float64]:
+    """Range along each pixel's ray from a left-image disparity map.
+
+    Parameters
+    ----------
+    disparity : (H, W) array_like
+        Disparity in pixels; non-positive or NaN values are invalid and give NaN.
+    rig : StereoRig
+        The rig whose left camera the map belongs to.
+
+    Returns
+    -------
+    range_m : (H, W) ndarray of float64
+        ``R = fx * B / d * sqrt(1 + ((u - cx) / fx)**2 + ((v - cy) / fy)**2)``.
+    """
+    return rig.camera.depth_to_range(rig.disparity_to_depth(disparity))
+
+
+def disparity_from_range(range_m: ArrayLike, rig: StereoRig) -> NDArray[np.float64]:
+    """Left-image disparity from range along each pixel's ray (inverse of
+    :func:`range_from_disparity`)."""
+    return rig.depth_to_disparity(rig.camera.range_to_depth(range_m))

@@ -1,0 +1,63 @@
+"""The one door to pyrender: platform selection and the numpy-2 shim, then the import.
+
+Everything in this project that needs pyrender calls :func:`load_pyrender` rather than
+importing it, so that ``PYOPENGL_PLATFORM`` is decided and ``np.infty`` exists before
+PyOpenGL and pyrender are first imported. The import is lazy so that worker processes
+import pyrender inside the worker, after they have started.
+"""
+
+from __future__ import annotations
+
+import os
+from types import ModuleType
+
+import numpy as np
+
+#: Platform used when the user has not chosen one (software rendering, no display, no GPU).
+DEFAULT_PLATFORM = "osmesa"
+
+
+class RenderUnavailable(RuntimeError):
+    """Off-screen rendering cannot be set up; the message says what is missing and the fix."""
+
+
+def load_pyrender() -> ModuleType:
+    """Import and return :mod:`pyrender`, configured for off-screen rendering.
+
+    ``PYOPENGL_PLATFORM`` defaults to ``"osmesa"``; a value the user already set (for
+    example ``egl`` on a GPU machine) is honoured. pyrender 0.1.45 still refers to
+    ``np.infty``, removed in numpy 2, so the alias is defined first.
+    """
+    os.environ.setdefault("PYOPENGL_PLATFORM", DEFAULT_PLATFORM)
+    if not hasattr(np, "infty"):
+        np.inf = np.inf  # pyrender 0.1.45 uses the alias numpy 2 removed
+    import pyrender
+
+    return pyrender
+
+
+def open_renderer(width: int, height: int):
+    """Return a ``pyrender.OffscreenRenderer``, or raise :class:`RenderUnavailable`.
+
+    The error carries one line naming the cause and the fix, so that callers (the CLI,
+    ``harness doctor``) can print it without a traceback.
+    """
+    platform = os.environ.get("PYOPENGL_PLATFORM", DEFAULT_PLATFORM)
+    try:
+        pyrender = load_pyrender()
+        return pyrender.OffscreenRenderer(width, height)
+    except ImportError as exc:
+        raise RenderUnavailable(_explain(platform, exc)) from exc
+    except Exception as exc:  # PyOpenGL raises a zoo of types when a platform is absent
+        raise RenderUnavailable(_explain(platform, exc)) from exc
+
+
+def _explain(platform: str, exc: BaseException) -> str:
+    text = f"{type(exc).__name__}: {exc}".splitlines()[0]
+    if platform == "osmesa" and ("OSMesa" in text or "osmesa" in text.lower()):
+        return ("libOSMesa not found or unusable: run scripts/bootstrap.sh or "
+                f"apt-get install libosmesa6 ({text})")
+    if "Unsupported PyOpenGL platform" in text or "platform" in text.lower():
+        return (f"PYOPENGL_PLATFORM={platform!r} cannot be opened: unset it or use "
+                f"'osmesa' (with libosmesa6) or 'egl' ({text})")
+    return f"cannot open an off-screen {platform} context: {text}"
