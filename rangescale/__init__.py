@@ -25,6 +25,7 @@ from rangescale.camera import (
 )
 from rangescale.corners import detect_corners, foerstner
 from rangescale.edges import EdgeResult, canny, detect_edges
+from rangescale.holes import FILL_METHODS, fill_holes
 from rangescale.lindeberg import lindeberg_scale
 from rangescale.scale import (
     Gradient,
@@ -34,8 +35,11 @@ from rangescale.scale import (
     scale_from_range,
     smooth,
 )
+from rangescale.stereo import Disparity, stereo_match, stereo_metrics
 
 __all__ = [
+    "FILL_METHODS",
+    "Disparity",
     "EdgeResult",
     "Gradient",
     "PinholeCamera",
@@ -48,6 +52,7 @@ __all__ = [
     "detect_edges",
     "difference_of_gaussians",
     "disparity_from_range",
+    "fill_holes",
     "foerstner",
     "gaussian_gradient",
     "gradient_magnitude",
@@ -56,4 +61,6 @@ __all__ = [
     "range_from_disparity",
     "scale_from_range",
     "smooth",
+    "stereo_match",
+    "stereo_metrics",
 ]
