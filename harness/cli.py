@@ -17,6 +17,49 @@ def _cmd_doctor(args: argparse.Namespace) -> int:
     return doctor()
 
 
+def _cmd_render(args: argparse.Namespace) -> int:
+    import shutil
+    from pathlib import Path
+
+    import cv2
+
+    from harness.executor import run_tasks
+    from harness.tasks import render_frame
+    from reports.sheets import contact_sheet
+    from scenes.cache import FrameCache
+    from scenes.families import family_specs
+    from scenes.frame import load_frame
+
+    specs = family_specs(args.family, args.count, args.seed)
+    cache = FrameCache(args.cache) if args.cache else FrameCache()
+    out = Path(args.out or f"runs/render-{args.family}-s{args.seed}")
+    out.mkdir(parents=True, exist_ok=True)
+    jobs = [(s.to_dict(), str(cache.root)) for s in specs]
+    failed = 0
+    paths: dict[int, str] = {}
+    for i, path, err in run_tasks(render_frame, jobs, workers=args.workers, desc="render",
+                                  quiet=args.quiet):
+        if err:
+            failed += 1
+            print(f"harness render: frame {i} failed: {err}", file=sys.stderr)
+        else:
+            paths[i] = path
+    rows = []
+    for i in sorted(paths):
+        name = (specs[i].name or f"{args.family}/{i:02d}").replace("/", "-")
+        for suffix in (".npz", ".json"):
+            shutil.copyfile(paths[i] + suffix, out / f"{name}{suffix}")
+        frame = load_frame(paths[i])
+        rows.append({"left": frame.left, "depth": frame.depth, "edges": frame.edges,
+                     "label": specs[i].name or name})
+    from scenes.frame import atomic_write_bytes
+
+    _, png = cv2.imencode(".png", contact_sheet(rows))
+    atomic_write_bytes(out / "contact_sheet.png", png.tobytes())
+    print(f"{len(paths)} frames in {out} (contact sheet: {out / 'contact_sheet.png'})")
+    return 1 if failed else 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="harness",
@@ -25,6 +68,16 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     p = sub.add_parser("doctor", help="check that off-screen rendering works here")
     p.set_defaults(func=_cmd_doctor)
+
+    p = sub.add_parser("render", help="render a scene family's frames and a contact sheet")
+    p.add_argument("family", help="scene family (table1, ordnance, dotplane, rockfield)")
+    p.add_argument("--count", type=int, default=None, help="number of frames")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", default=None, help="output folder (default runs/render-...)")
+    p.add_argument("--workers", type=int, default=None, help="worker processes")
+    p.add_argument("--cache", default=None, help="frame cache folder")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_render)
     return parser
 
 

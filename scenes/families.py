@@ -1,0 +1,147 @@
+"""Scene families: named generators of SceneSpec lists, in a plain registry.
+
+Every family is a function ``(count, seed) -> list[SceneSpec]``; frame ``i`` gets its
+own seed from ``numpy.random.SeedSequence(seed)``, so a family and a seed fix every frame.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from collections.abc import Callable
+
+import numpy as np
+
+from scenes.meshes import ORDNANCE_PRESETS
+from scenes.rig import build_rig
+from scenes.spec import NoiseSpec, ObjectSpec, RigSpec, SceneSpec
+
+#: The ordnance sought in the Table 1 experiment (one known body, as in the paper).
+TABLE1_PRESET = "small_bomb"
+#: Range interval of the Table 1 frames, metres.
+TABLE1_RANGES = (4.0, 30.0)
+
+
+def frame_seeds(seed: int, count: int) -> list[int]:
+    """Independent per-frame seeds drawn from one master seed."""
+    if int(count) != count or count < 1:
+        raise ValueError(f"`count` must be a positive integer, got {count!r}")
+    if int(seed) != seed or seed < 0:
+        raise ValueError(f"`seed` must be a non-negative integer, got {seed!r}")
+    return [int(s) for s in np.random.SeedSequence(int(seed)).generate_state(int(count))]
+
+
+def _fits(rig_spec: RigSpec, obj: ObjectSpec, margin: float = 8.0) -> bool:
+    """Whether the object's axis end points land inside the left image (flat ground)."""
+    rig = build_rig(rig_spec)
+    h = rig.left_pose[2, 3] - obj.diameter / 2
+    if obj.range_m <= h + 0.5:
+        return False
+    d = math.sqrt(obj.range_m**2 - h**2)
+    b, az = math.radians(obj.bearing_deg), math.radians(obj.bearing_deg + obj.yaw_deg)
+    centre = np.array([d * math.sin(b), d * math.cos(b), obj.diameter / 2])
+    axis = 0.5 * obj.length * np.array([math.sin(az), math.cos(az), 0.0])
+    uv = rig.project(np.stack([centre - axis, centre + axis]))
+    cam = rig.camera
+    return bool(np.isfinite(uv).all() and (uv[:, 0] >= margin).all()
+                and (uv[:, 0] < cam.width - margin).all() and (uv[:, 1] >= margin).all()
+                and (uv[:, 1] < cam.height - margin).all())
+
+
+def _place(rng: np.random.Generator, rig: RigSpec, make: Callable[[float], ObjectSpec]):
+    """Draw bearings until the object fits in the view (a few tries suffice)."""
+    half_fov = math.degrees(math.atan(rig.width / 2 / rig.fx))
+    for _ in range(200):
+        obj = make(float(rng.uniform(-0.85, 0.85) * half_fov))
+        if _fits(rig, obj):
+            return obj
+    raise ValueError(f"cannot place {make(0.0)} inside the view")
+
+
+def _ordnance(preset: str, range_m: float, yaw: float, bearing: float, buried: float = 0.0):
+    p = ORDNANCE_PRESETS[preset]
+    return ObjectSpec("ordnance", p.length, p.diameter, range_m, bearing, yaw, preset, buried)
+
+
+def table1(count: int = 48, seed: int = 0, *, rig: RigSpec | None = None) -> list[SceneSpec]:
+    """The paper's Table 1 set: one ordnance item per frame on gravel with scattered rocks.
+
+    Ranges are stratified over ``TABLE1_RANGES`` and orientations over 0-180 degrees (0 =
+    pointing away along the line of sight, the worst case), paired at random; bearings
+    keep the whole item in view.
+    """
+    rig = rig or RigSpec()
+    seeds = frame_seeds(seed, count)
+    rng = np.random.default_rng(seeds[0] ^ 0x7AB1E1)
+    lo, hi = TABLE1_RANGES
+    ranges = lo + (hi - lo) * (np.arange(count) + rng.random(count)) / count
+    yaws = 180.0 * (rng.permutation(count) + rng.random(count)) / count
+    specs = []
+    for i, s in enumerate(seeds):
+        frng = np.random.default_rng(s)
+        buried = float(frng.choice([0.0, 0.0, 0.15, 0.3]))
+        obj = _place(frng, rig, lambda b, i=i, buried=buried: _ordnance(
+            TABLE1_PRESET, float(ranges[i]), float(yaws[i]), b, buried))
+        specs.append(SceneSpec("ordnance", s, rig, objects=(obj,), rocks=12,
+                               name=f"table1/{i:02d}"))
+    return specs
+
+
+def ordnance(count: int = 8, seed: int = 0, *, rig: RigSpec | None = None) -> list[SceneSpec]:
+    """Mixed scenes: one or two ordnance items of any preset, rocks, and sometimes a
+    distractor (an elongated rock or a stick)."""
+    rig = rig or RigSpec()
+    specs = []
+    for i, s in enumerate(frame_seeds(seed, count)):
+        rng = np.random.default_rng(s)
+        objects = []
+        for _ in range(int(rng.integers(1, 3))):
+            preset = str(rng.choice(sorted(ORDNANCE_PRESETS)))
+            r, yaw = float(rng.uniform(4, 30)), float(rng.uniform(0, 180))
+            objects.append(_place(rng, rig, lambda b, p=preset, r=r, y=yaw: _ordnance(p, r, y, b)))
+        if rng.random() < 0.5:
+            kind = str(rng.choice(["elongated_rock", "stick"]))
+            length = float(rng.uniform(0.8, 2.0))
+            lo, hi = (0.15, 0.3) if kind == "elongated_rock" else (0.03, 0.06)
+            dia = float(rng.uniform(lo, hi))
+            r, yaw = float(rng.uniform(4, 25)), float(rng.uniform(0, 180))
+            objects.append(_place(rng, rig, lambda b, k=kind, ln=length, d=dia, r=r, y=yaw:
+                                  ObjectSpec(k, ln, d, r, b, y)))
+        specs.append(SceneSpec("ordnance", s, rig, objects=tuple(objects), rocks=12,
+                               name=f"ordnance/{i:02d}"))
+    return specs
+
+
+def dotplane(count: int = 4, seed: int = 0, *, rig: RigSpec | None = None) -> list[SceneSpec]:
+    """The paper's Fig. 3: a warped plane of dots of one world size (6 cm radius) seen
+    obliquely, with image noise of standard deviation ``0.3 / R`` (stronger near)."""
+    rig = rig or RigSpec()
+    noise = NoiseSpec(sensor_sd=0.002, range_sd=0.3, blur_sigma=0.5)
+    return [SceneSpec("dotplane", s, rig, noise=noise, texture="dots", warp=0.25,
+                      dot_radius=0.06, name=f"dotplane/{i:02d}")
+            for i, s in enumerate(frame_seeds(seed, count))]
+
+
+def rockfield(count: int = 4, seed: int = 0, *, rig: RigSpec | None = None) -> list[SceneSpec]:
+    """The paper's Fig. 6: ground strewn with rocks of 5-40 cm, for the corner experiment."""
+    rig = rig or RigSpec()
+    return [SceneSpec("rockfield", s, rig, rocks=220, relief=0.12, name=f"rockfield/{i:02d}")
+            for i, s in enumerate(frame_seeds(seed, count))]
+
+
+FAMILIES: dict[str, Callable[..., list[SceneSpec]]] = {
+    "table1": table1,
+    "ordnance": ordnance,
+    "dotplane": dotplane,
+    "rockfield": rockfield,
+}
+
+
+def family_specs(name: str, count: int | None = None, seed: int = 0, **kwargs) -> list[SceneSpec]:
+    """Specs of a registered family; an unknown name lists the known ones."""
+    if name not in FAMILIES:
+        close = difflib.get_close_matches(name, FAMILIES, n=1)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        raise ValueError(f"Unknown scene family {name!r}{hint}; known: {sorted(FAMILIES)}")
+    fn = FAMILIES[name]
+    return fn(seed=seed, **kwargs) if count is None else fn(count, seed, **kwargs)

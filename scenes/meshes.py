@@ -1,0 +1,149 @@
+"""Meshes in world units (metres; z up): terrain, ordnance, rocks, sticks.
+
+Each generator is deterministic given its arguments and generator.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import trimesh
+from numpy.typing import NDArray
+
+
+@dataclass(frozen=True)
+class OrdnancePreset:
+    """A body of revolution: tail cone, cylinder, ogive nose, and optionally four fins."""
+
+    length: float
+    diameter: float
+    nose: float = 0.3  # fraction of the length
+    tail: float = 0.15
+    fins: bool = True
+
+
+#: Presets (metres): a Mk 83-like large bomb, a Mk 81-like small bomb, a 70 mm rocket and
+#: an 81 mm mortar round.
+ORDNANCE_PRESETS: dict[str, OrdnancePreset] = {
+    "large_bomb": OrdnancePreset(2.3, 0.36, 0.3, 0.18),
+    "small_bomb": OrdnancePreset(1.9, 0.23, 0.3, 0.18),
+    "rocket": OrdnancePreset(1.2, 0.07, 0.12, 0.05),
+    "mortar": OrdnancePreset(0.5, 0.081, 0.35, 0.3),
+}
+
+
+class Heightfield:
+    """Gentle terrain relief as a sum of random sinusoids: analytic, so objects can rest
+    exactly on it. Wavelengths 4-25 m; ``amplitude`` is the standard deviation in metres."""
+
+    def __init__(self, rng: np.random.Generator, amplitude: float, n_waves: int = 6):
+        self.amplitude = float(amplitude)
+        wavelength = rng.uniform(4.0, 25.0, n_waves)
+        theta = rng.uniform(0, 2 * np.pi, n_waves)
+        self.k = (2 * np.pi / wavelength)[:, None] * np.stack([np.cos(theta), np.sin(theta)], 1)
+        self.phase = rng.uniform(0, 2 * np.pi, n_waves)
+        self.weight = rng.uniform(0.5, 1.0, n_waves)
+        self.weight *= math.sqrt(2.0 / np.sum(self.weight**2))  # unit sd overall
+
+    def __call__(self, x: NDArray, y: NDArray) -> NDArray:
+        x, y = np.asarray(x, float), np.asarray(y, float)
+        phase = x[..., None] * self.k[:, 0] + y[..., None] * self.k[:, 1] + self.phase
+        return self.amplitude * np.sum(self.weight * np.sin(phase), axis=-1)
+
+
+def terrain_mesh(height: Heightfield, *, y_max: float, uv_scale: float, uv_angle: float,
+                 uv_offset: NDArray, albedo_field: Heightfield | None = None,
+                 near_step: float = 0.25, growth: float = 0.03, columns: int = 121,
+                 spread: float = 0.65) -> trimesh.Trimesh:
+    """A heightfield over a trapezoid in front of the camera, reaching ``y_max`` metres.
+
+    Rows are spaced ``max(near_step, growth * y)`` apart and each row spans
+    ``|x| <= 4 + spread * y`` in ``columns`` samples, so the grid is fine near the camera
+    and coarse far away (where the relief is sub-pixel anyway) and the ground runs past
+    the top of the view: no mesh border, no horizon.
+
+    Texture coordinates are world coordinates divided by the tile size (``uv_scale``),
+    rotated by ``uv_angle`` and offset, so a REPEAT-wrapped tile keeps its world scale but
+    its grid is not aligned with the view. ``albedo_field`` (a smooth field, unit-ish sd)
+    gives per-vertex colour multipliers (``metadata["vertex_gain"]``) that break the
+    tile's periodicity.
+    """
+    ys = [0.0]
+    while ys[-1] < y_max:
+        ys.append(ys[-1] + max(near_step, growth * ys[-1]))
+    ys = np.array(ys)
+    t = np.linspace(-1.0, 1.0, columns)
+    gy = np.repeat(ys[:, None], columns, 1)
+    gx = t[None, :] * (4.0 + spread * ys[:, None])
+    gz = height(gx, gy)
+    vertices = np.stack([gx.ravel(), gy.ravel(), gz.ravel()], 1)
+    nx, ny = columns, len(ys)
+    idx = np.arange(nx * ny).reshape(ny, nx)
+    a, b = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel()
+    c, d = idx[1:, :-1].ravel(), idx[1:, 1:].ravel()
+    faces = np.concatenate([np.stack([a, b, d], 1), np.stack([a, d, c], 1)])
+    ca, sa = math.cos(uv_angle), math.sin(uv_angle)
+    uv = np.stack([ca * gx.ravel() - sa * gy.ravel(), sa * gx.ravel() + ca * gy.ravel()], 1)
+    uv = uv / uv_scale + uv_offset
+    mesh = trimesh.Trimesh(vertices, faces, process=False)
+    mesh.visual = trimesh.visual.TextureVisuals(uv=uv)
+    if albedo_field is not None:
+        mult = np.clip(1.0 + 0.18 * albedo_field(gx.ravel(), gy.ravel()), 0.6, 1.4)
+        mesh.metadata["vertex_gain"] = mult
+    return mesh
+
+
+def ordnance_mesh(preset: OrdnancePreset, length: float, diameter: float,
+                  segments: int = 48) -> trimesh.Trimesh:
+    """A body of revolution along +x, centred at the origin: tail cone (-x), cylinder,
+    tangent ogive nose (+x), and four fins at the tail."""
+    r = diameter / 2
+    tail = preset.tail * length
+    nose = preset.nose * length
+    body_end = length - nose
+    s_tail = np.linspace(0, tail, 6)
+    r_tail = r * (0.62 + 0.38 * s_tail / max(tail, 1e-9))
+    s_nose = np.linspace(body_end, length, 16)
+    t = (s_nose - body_end) / nose
+    r_nose = r * np.sqrt(np.clip(1 - t**2, 0, 1)) * (1 - 0.03 * t)
+    profile_s = np.concatenate([[0.0], s_tail, [body_end], s_nose])
+    profile_r = np.concatenate([[0.0], r_tail, [r], r_nose])
+    profile_r[-1] = 0.0
+    line = np.stack([profile_r, profile_s - length / 2], 1)
+    body = trimesh.creation.revolve(line, sections=segments)
+    parts = [body]
+    if preset.fins:
+        fin_len, fin_span, fin_t = 0.8 * tail + 0.05 * length, 0.9 * r, max(0.004, 0.03 * r)
+        for k in range(4):
+            fin = trimesh.creation.box((fin_t, r + fin_span, fin_len))
+            fin.apply_translation((0, (r + fin_span) / 2, -length / 2 + fin_len / 2))
+            fin.apply_transform(trimesh.transformations.rotation_matrix(
+                k * np.pi / 2 + np.pi / 4, (0, 0, 1)))
+            parts.append(fin)
+    mesh = trimesh.util.concatenate(parts)
+    # Revolve works around z; lay the axis along +x with the nose forward.
+    mesh.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, (0, 1, 0)))
+    return mesh
+
+
+def rock_mesh(rng: np.random.Generator, length: float, height: float,
+              elongation: float = 1.0) -> trimesh.Trimesh:
+    """An irregular rock: a noisy ellipsoid ``length`` long (x), ``length / elongation``
+    wide and ``height`` tall, its base at z = 0."""
+    sphere = trimesh.creation.icosphere(subdivisions=2)
+    v = sphere.vertices.copy()
+    bumps = 1 + 0.18 * np.sin(v @ rng.normal(0, 2.5, (3, 4)) + rng.uniform(0, 6, 4)).mean(1)
+    v *= bumps[:, None]
+    v *= np.array([length / 2, length / (2 * elongation), height / 2])
+    v[:, 2] = np.maximum(v[:, 2], -0.25 * height)  # flattened base, partly sunk
+    v[:, 2] += 0.25 * height
+    return trimesh.Trimesh(v, sphere.faces, process=False)
+
+
+def stick_mesh(length: float, diameter: float) -> trimesh.Trimesh:
+    """A straight cylindrical stick along +x, centred at the origin."""
+    stick = trimesh.creation.cylinder(radius=diameter / 2, height=length, sections=12)
+    stick.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, (0, 1, 0)))
+    return stick
