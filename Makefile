@@ -1,21 +1,26 @@
 # The two commands of the README: `make run` and `make test`; each bootstraps first.
-VENV   := .venv
-PY     := $(VENV)/bin/python
-OUT    ?= runs/table1
+VENV    := .venv
+PY      := $(VENV)/bin/python
+HARNESS := $(VENV)/bin/harness
+RUN_DIR ?= runs/table1-s0
 
 .PHONY: bootstrap run test bench lint
 
 bootstrap:
 	@bash scripts/bootstrap.sh
 
+# The main job: the Table 1 experiment on the default scenes, and its report.
 run: bootstrap
-	$(VENV)/bin/harness doctor
+	$(HARNESS) doctor
+	$(HARNESS) run table1 --out $(RUN_DIR)
+	$(HARNESS) report $(RUN_DIR)
+	@echo "report: $(RUN_DIR)/report.md"
 
 test: bootstrap
 	$(PY) -m pytest -q $(PYTEST_ARGS)
 
 bench: bootstrap
-	$(PY) -m benchmarks
+	$(PY) -m benchmarks $(BENCH)
 
 lint: bootstrap
 	$(VENV)/bin/ruff check .

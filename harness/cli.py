@@ -60,6 +60,46 @@ def _cmd_render(args: argparse.Namespace) -> int:
     return 1 if failed else 0
 
 
+def _cmd_run(args: argparse.Namespace) -> int:
+    from harness.runner import run_experiment
+
+    try:
+        run_dir = run_experiment(args.experiment, seed=args.seed, out=args.out,
+                                 workers=args.workers, dask=args.dask, cache_root=args.cache,
+                                 quiet=args.quiet)
+    except RuntimeError as exc:
+        print(f"harness run: {exc}", file=sys.stderr)
+        return 1
+    print(f"results: {run_dir / 'results.csv'}")
+    return 0
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from harness.reporting import report_run
+
+    path = report_run(args.run_dir, cache_root=args.cache)
+    print(f"report: {path}")
+    return 0
+
+
+def _cmd_check(args: argparse.Namespace) -> int:
+    import json
+
+    from harness.check import check, make_baseline
+
+    if args.write:
+        tol = json.loads(args.tolerance)
+        baseline = make_baseline(args.run_dir, tol)
+        from scenes.frame import atomic_write_text
+
+        atomic_write_text(args.baseline, json.dumps(baseline, indent=1, sort_keys=True) + "\n")
+        print(f"baseline written: {args.baseline}")
+        return 0
+    ok, lines = check(args.run_dir, args.baseline)
+    print("\n".join(lines))
+    return 0 if ok else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="harness",
@@ -78,6 +118,29 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--cache", default=None, help="frame cache folder")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_render)
+
+    p = sub.add_parser("run", help="run an experiment (table1, table1-ci, ... or a .toml)")
+    p.add_argument("experiment")
+    p.add_argument("--seed", type=int, default=None, help="scene seed (default: the file's)")
+    p.add_argument("--workers", type=int, default=None, help="local worker processes")
+    p.add_argument("--dask", default=None, metavar="ADDRESS", help="Dask scheduler address")
+    p.add_argument("--out", default=None, help="run folder (default runs/NAME-sSEED)")
+    p.add_argument("--cache", default=None, help="frame cache folder")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_run)
+
+    p = sub.add_parser("report", help="tables, figures and report.md of a run")
+    p.add_argument("run_dir")
+    p.add_argument("--cache", default=None, help="frame cache folder (for the figures)")
+    p.set_defaults(func=_cmd_report)
+
+    p = sub.add_parser("check", help="compare a run with a baseline; exit 1 on regression")
+    p.add_argument("run_dir")
+    p.add_argument("--baseline", required=True, help="baseline JSON file")
+    p.add_argument("--write", action="store_true", help="write the baseline from this run")
+    p.add_argument("--tolerance", default='{"false_negatives": 1, "false_positives": 2}',
+                   help="with --write: JSON of per-metric tolerances")
+    p.set_defaults(func=_cmd_check)
     return parser
 
 

@@ -36,11 +36,14 @@ ORDNANCE_PRESETS: dict[str, OrdnancePreset] = {
 
 class Heightfield:
     """Gentle terrain relief as a sum of random sinusoids: analytic, so objects can rest
-    exactly on it. Wavelengths 4-25 m; ``amplitude`` is the standard deviation in metres."""
+    exactly on it. ``amplitude`` is the standard deviation in metres; wavelengths are drawn
+    from ``wavelengths`` (metres). Short wavelengths make stripes at grazing view: 4 m at
+    30 m range is a 5-pixel period in the image, the width of the sought object there."""
 
-    def __init__(self, rng: np.random.Generator, amplitude: float, n_waves: int = 6):
+    def __init__(self, rng: np.random.Generator, amplitude: float, n_waves: int = 6,
+                 wavelengths: tuple[float, float] = (10.0, 40.0)):
         self.amplitude = float(amplitude)
-        wavelength = rng.uniform(4.0, 25.0, n_waves)
+        wavelength = rng.uniform(*wavelengths, n_waves)
         theta = rng.uniform(0, 2 * np.pi, n_waves)
         self.k = (2 * np.pi / wavelength)[:, None] * np.stack([np.cos(theta), np.sin(theta)], 1)
         self.phase = rng.uniform(0, 2 * np.pi, n_waves)

@@ -163,8 +163,8 @@ class _Placed:
         # Colours as one would pick them (sRGB), converted to the linear albedo the
         # shader expects.
         kind = self.spec.kind
-        if kind == "ordnance":  # faded olive drab paint, a little sheen
-            srgb, rough = np.array([0.40, 0.42, 0.30]) * rng.uniform(0.85, 1.15), 0.6
+        if kind == "ordnance":  # olive drab paint, a little sheen
+            srgb, rough = np.array([0.27, 0.29, 0.20]) * rng.uniform(0.85, 1.15), 0.75
         elif kind == "stick":
             srgb, rough = np.array([0.45, 0.34, 0.22]) * rng.uniform(0.8, 1.2), 0.9
         else:
@@ -284,7 +284,8 @@ def render(spec: SceneSpec) -> Frame:
     terrain = terrain_mesh(relief, y_max=400.0, uv_scale=tile,
                            uv_angle=float(uv_rng.uniform(0, 2 * np.pi)),
                            uv_offset=uv_rng.uniform(0, 1, 2),
-                           albedo_field=Heightfield(substream(spec.seed, "albedo"), 1.0)
+                           albedo_field=Heightfield(substream(spec.seed, "albedo"), 1.0,
+                                                    wavelengths=(15.0, 60.0))
                            if spec.texture == "gravel" else None)
     gain = terrain.metadata.get("vertex_gain")
     if spec.texture == "gravel":

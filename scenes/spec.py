@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 #: Bumped whenever rendering changes what a spec produces; part of every cache key.
-RENDERER_VERSION = "1"
+RENDERER_VERSION = "3"
 
 
 @dataclass(frozen=True)

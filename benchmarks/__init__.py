@@ -1,0 +1,1 @@
+"""Speed measurements, printed as ratios against peers measured in the same run."""

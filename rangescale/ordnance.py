@@ -1,0 +1,301 @@
+"""Recognising ordnance of known size from geometric cues and range.
+
+The sought body is a cylinder-like object of length ``L`` and diameter ``D`` metres. At
+range ``R`` it appears about ``w = fx D / R`` pixels wide and at most ``fx L / R`` long.
+One cue set, the same for every smoothing method:
+
+1. straight edge segments (:func:`rangescale.segments.extract_segments`), with those
+   that continue one another joined (:func:`rangescale.segments.merge_collinear`);
+2. pairs of segments that are nearly parallel, with antiparallel gradients (both pointing
+   out of the body or both into it), whose lines lie ``w`` apart within
+   ``width_tolerance`` (``w`` from the range at the pair's midpoint);
+3. that overlap along their direction over a length between ``min_aspect * w`` and
+   ``(1 + length_tolerance) * fx L / R``;
+4. whose interior (the band between them) is nearly free of other edges (a painted body
+   is smooth; clutter between two texture edges is not);
+5. scored by edge support: the overlapping length's share of the segments' lengths times
+   their mean strength, and duplicates (candidates of one object) merged, best first.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.spatial import cKDTree
+
+from rangescale.segments import Segments, extract_segments, merge_collinear
+
+
+@dataclass(frozen=True)
+class Cues:
+    """Tolerances of the recognizer (see the module docstring).
+
+    Attributes
+    ----------
+    length, diameter : float
+        The sought body's size in metres.
+    width_tolerance : tuple of float
+        Allowed separation of the two sides, as multiples of ``fx D / R``.
+    angle_tolerance_deg : float
+        Allowed deviation from parallel (and of the gradients from antiparallel).
+    min_aspect : float
+        Shortest overlap, as a multiple of the expected width.
+    length_tolerance : float
+        Longest overlap, as a fraction above ``fx L / R``.
+    min_side : float
+        Shortest segment used, as a multiple of the expected width at its range.
+    max_interior_edges : float
+        Largest fraction of edge pixels inside the band between the sides.
+    max_range : float
+        Candidates farther than this (metres) are not sought.
+    merge_distance : float
+        Candidates whose centres are closer than this many expected widths, with axes
+        within the angle tolerance, describe one object; the best is kept.
+    """
+
+    length: float = 1.9
+    diameter: float = 0.23
+    width_tolerance: tuple[float, float] = (0.5, 1.5)
+    angle_tolerance_deg: float = 12.0
+    min_aspect: float = 1.5
+    length_tolerance: float = 0.3
+    min_side: float = 1.0
+    max_interior_edges: float = 0.08
+    max_range: float = 35.0
+    merge_distance: float = 1.5
+
+    def __post_init__(self) -> None:
+        for name in ("length", "diameter", "angle_tolerance_deg", "min_aspect", "max_range",
+                     "merge_distance"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise ValueError(f"`{name}` must be positive, got {v!r}")
+        lo, hi = self.width_tolerance
+        if not 0 < lo < hi:
+            raise ValueError(f"`width_tolerance` must be (low, high) with 0 < low < high, "
+                             f"got {self.width_tolerance!r}")
+        if not 0 <= self.max_interior_edges <= 1:
+            raise ValueError(f"`max_interior_edges` must be in [0, 1], got "
+                             f"{self.max_interior_edges!r}")
+
+
+@dataclass(frozen=True)
+class Candidates:
+    """Recognised candidates, best first; arrays of length N.
+
+    ``centre`` (N, 2) and ``ends`` (N, 2, 2) are (x, y) pixel coordinates; ``axis_angle``
+    is the axis direction in radians (modulo pi); ``width`` the measured separation and
+    ``expected_width`` ``fx D / R`` in pixels; ``range_m`` the range at the centre.
+    """
+
+    centre: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2)))
+    ends: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2, 2)))
+    axis_angle: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    score: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    width: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    expected_width: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    range_m: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+
+    def __len__(self) -> int:
+        return len(self.score)
+
+    def take(self, index) -> Candidates:
+        return Candidates(*(np.asarray(getattr(self, f))[index]
+                            for f in self.__dataclass_fields__))
+
+    @staticmethod
+    def concatenate(parts: list[Candidates]) -> Candidates:
+        parts = [p for p in parts if len(p)]
+        if not parts:
+            return Candidates()
+        out = Candidates(*(np.concatenate([getattr(p, f) for p in parts])
+                           for f in Candidates.__dataclass_fields__))
+        return out.take(np.argsort(-out.score, kind="stable"))
+
+    def to_records(self) -> list[dict]:
+        return [{"x": float(self.centre[i, 0]), "y": float(self.centre[i, 1]),
+                 "axis_deg": float(np.degrees(self.axis_angle[i])),
+                 "ends": self.ends[i].round(2).tolist(), "score": float(self.score[i]),
+                 "width": float(self.width[i]), "expected_width": float(self.expected_width[i]),
+                 "range_m": float(self.range_m[i])} for i in range(len(self))]
+
+    @staticmethod
+    def from_records(records: list[dict]) -> Candidates:
+        if not records:
+            return Candidates()
+        return Candidates(
+            np.array([[r["x"], r["y"]] for r in records], float),
+            np.array([r["ends"] for r in records], float),
+            np.radians([r["axis_deg"] for r in records]),
+            np.array([r["score"] for r in records], float),
+            np.array([r["width"] for r in records], float),
+            np.array([r["expected_width"] for r in records], float),
+            np.array([r["range_m"] for r in records], float))
+
+
+def _sample(image: NDArray, xy: NDArray) -> NDArray:
+    h, w = image.shape
+    c = np.clip(np.rint(xy[..., 0]).astype(np.intp), 0, w - 1)
+    r = np.clip(np.rint(xy[..., 1]).astype(np.intp), 0, h - 1)
+    return image[r, c]
+
+
+def find_ordnance(edges: ArrayLike, orientation: ArrayLike, range_m: ArrayLike, fx: float, *,
+                  magnitude: ArrayLike | None = None, cues: Cues | None = None,
+                  segments: Segments | None = None) -> Candidates:
+    """Candidate positions of a body of known size, from edges and range.
+
+    Parameters
+    ----------
+    edges : (H, W) array_like of bool
+    orientation : (H, W) array_like
+        Gradient direction in radians.
+    range_m : (H, W) array_like
+        Range in metres at every pixel (holes filled).
+    fx : float
+        Focal length in pixels.
+    magnitude : (H, W) array_like, optional
+        Gradient magnitude, for the score.
+    cues : Cues, optional
+        Size of the body and tolerances.
+    segments : Segments, optional
+        Precomputed segments of ``edges``.
+
+    Returns
+    -------
+    Candidates
+        Best first, duplicates merged.
+    """
+    cues = cues or Cues()
+    e = np.asarray(edges, dtype=bool)
+    r_map = np.asarray(range_m, dtype=np.float64)
+    if r_map.shape != e.shape:
+        raise ValueError(f"`range_m` must have the shape of `edges` {e.shape}, got "
+                         f"{r_map.shape}")
+    if not np.isfinite(r_map).all() or (r_map <= 0).any():
+        raise ValueError("`range_m` must be finite and positive everywhere (fill its holes)")
+    if not (np.isfinite(fx) and fx > 0):
+        raise ValueError(f"`fx` must be positive, got {fx!r}")
+    if segments is None:
+        segments = merge_collinear(extract_segments(e, orientation, magnitude))
+    seg = segments
+    if len(seg) < 2:
+        return Candidates()
+    seg_r = _sample(r_map, seg.centre)
+    w_exp = fx * cues.diameter / seg_r
+    keep = (seg.length >= cues.min_side * w_exp) & (seg_r <= cues.max_range)
+    seg, seg_r, w_exp = seg.take(keep), seg_r[keep], w_exp[keep]
+    if len(seg) < 2:
+        return Candidates()
+    # Partners lie within a side's length plus the widest allowed separation.
+    radius = seg.length + cues.width_tolerance[1] * w_exp
+    tree = cKDTree(seg.centre)
+    pairs = []
+    for i, js in enumerate(tree.query_ball_point(seg.centre, radius)):
+        js = np.asarray(js, dtype=np.intp)
+        js = js[js > i]
+        if js.size:
+            pairs.append(np.stack([np.full(js.size, i), js], 1))
+    if not pairs:
+        return Candidates()
+    ij = np.concatenate(pairs)
+    cand = _pair_candidates(seg, ij, r_map, fx, cues)
+    if not len(cand):
+        return cand
+    cand = cand.take(_interior_ok(e, cand, cues))
+    return merge_duplicates(cand, cues)
+
+
+def _pair_candidates(seg: Segments, ij: NDArray, r_map: NDArray, fx: float,
+                     cues: Cues) -> Candidates:
+    i, j = ij[:, 0], ij[:, 1]
+    di, dj = seg.direction[i], seg.direction[j]
+    cos_par = np.abs(np.sum(di * dj, axis=1))
+    tol = np.radians(cues.angle_tolerance_deg)
+    # Gradients antiparallel.
+    dn = np.angle(np.exp(1j * (seg.normal_angle[i] - seg.normal_angle[j] - np.pi)))
+    ok = (cos_par >= np.cos(tol)) & (np.abs(dn) <= tol)
+    i, j, di, dj = i[ok], j[ok], di[ok], dj[ok]
+    if i.size == 0:
+        return Candidates()
+    # Common axis: the mean direction (aligned), and its normal.
+    dj = dj * np.sign(np.sum(di * dj, axis=1))[:, None]
+    axis = di + dj
+    axis /= np.linalg.norm(axis, axis=1)[:, None]
+    normal = np.stack([-axis[:, 1], axis[:, 0]], 1)
+    ci, cj = seg.centre[i], seg.centre[j]
+    sep = np.sum((cj - ci) * normal, axis=1)
+    # Both gradients point out of the body, or both into it.
+    ni = np.stack([np.cos(seg.normal_angle[i]), np.sin(seg.normal_angle[i])], 1)
+    nj = np.stack([np.cos(seg.normal_angle[j]), np.sin(seg.normal_angle[j])], 1)
+    out_i = np.sign(np.sum(ni * normal, axis=1)) * -np.sign(sep)
+    out_j = np.sign(np.sum(nj * normal, axis=1)) * np.sign(sep)
+    ok = out_i == out_j
+    # Overlap along the axis.
+    ti, tj = np.sum(ci * axis, axis=1), np.sum(cj * axis, axis=1)
+    hi_ = np.minimum(ti + seg.length[i] / 2, tj + seg.length[j] / 2)
+    lo_ = np.maximum(ti - seg.length[i] / 2, tj - seg.length[j] / 2)
+    overlap = hi_ - lo_
+    mid_t = 0.5 * (hi_ + lo_)
+    base = 0.5 * (np.sum(ci * normal, axis=1) + np.sum(cj * normal, axis=1))
+    centre = mid_t[:, None] * axis + base[:, None] * normal
+    r_c = _sample(r_map, centre)
+    w_exp = fx * cues.diameter / r_c
+    lo_w, hi_w = cues.width_tolerance
+    width = np.abs(sep)
+    ok &= (width >= lo_w * w_exp) & (width <= hi_w * w_exp)
+    ok &= overlap >= cues.min_aspect * w_exp
+    ok &= overlap <= (1 + cues.length_tolerance) * fx * cues.length / r_c
+    ok &= r_c <= cues.max_range
+    if not ok.any():
+        return Candidates()
+    k = np.flatnonzero(ok)
+    i, j = i[k], j[k]
+    coverage = overlap[k] / np.maximum(seg.length[i], seg.length[j])
+    strength = 0.5 * (seg.strength[i] + seg.strength[j])
+    score = coverage * strength * np.minimum(overlap[k] / w_exp[k], 10.0)
+    ends = np.stack([centre[k] - axis[k] * overlap[k, None] / 2,
+                     centre[k] + axis[k] * overlap[k, None] / 2], 1)
+    return Candidates(centre[k], ends, np.mod(np.arctan2(axis[k, 1], axis[k, 0]), np.pi),
+                      score, width[k], w_exp[k], r_c[k])
+
+
+def _interior_ok(edges: NDArray, cand: Candidates, cues: Cues, samples: int = 9) -> NDArray:
+    """Candidates whose band between the sides (inner 60% of the width, the middle 80% of
+    the length) holds few edge pixels, sampled on a small grid."""
+    t = np.linspace(-0.4, 0.4, samples)
+    s = np.linspace(-0.3, 0.3, 5)
+    axis = np.stack([np.cos(cand.axis_angle), np.sin(cand.axis_angle)], 1)
+    normal = np.stack([-axis[:, 1], axis[:, 0]], 1)
+    length = np.linalg.norm(cand.ends[:, 1] - cand.ends[:, 0], axis=1)
+    pts = (cand.centre[:, None, None, :]
+           + (t[None, :, None, None] * length[:, None, None, None]) * axis[:, None, None, :]
+           + (s[None, None, :, None] * cand.width[:, None, None, None]) * normal[:, None, None, :])
+    frac = _sample(edges, pts).reshape(len(cand), -1).mean(axis=1)
+    return np.flatnonzero(frac <= cues.max_interior_edges)
+
+
+def merge_duplicates(cand: Candidates, cues: Cues | None = None) -> Candidates:
+    """Keep the best of each group of candidates describing one object (greedy, best
+    first): centres within ``merge_distance`` expected widths (or the longer one's half
+    length) and axes within the angle tolerance."""
+    cues = cues or Cues()
+    if not len(cand):
+        return cand
+    order = np.argsort(-cand.score, kind="stable")
+    cand = cand.take(order)
+    tol = np.radians(cues.angle_tolerance_deg) * 2
+    length = np.linalg.norm(cand.ends[:, 1] - cand.ends[:, 0], axis=1)
+    kept: list[int] = []
+    for n in range(len(cand)):
+        if kept:
+            k = np.asarray(kept)
+            d = np.linalg.norm(cand.centre[k] - cand.centre[n], axis=1)
+            reach = np.maximum(cues.merge_distance * cand.expected_width[k], 0.5 * length[k])
+            da = np.abs(np.angle(np.exp(2j * (cand.axis_angle[k] - cand.axis_angle[n])))) / 2
+            if np.any((d <= reach) & (da <= tol)):
+                continue
+        kept.append(n)
+    return cand.take(np.asarray(kept, dtype=np.intp))

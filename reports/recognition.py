@@ -1,0 +1,79 @@
+"""The report of a recognition run (Table 1): tables, figures and ``report.md``."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pandas as pd
+
+from reports._io import write_atomic
+from reports.figures import detection_panels, fn_fp_bars
+from reports.tables import band_table, recognition_table, to_latex, to_markdown
+
+
+def write_report(run_dir: str | Path, *, panels: list[dict] | None = None) -> Path:
+    """Write ``table1.{md,csv,tex}``, ``bands.md``, ``fn_fp.png``, ``detections.png`` (when
+    ``panels`` are given) and ``report.md`` into ``run_dir``; return the report's path.
+
+    Everything comes from ``results.csv`` and ``manifest.json`` in the run directory.
+    """
+    run = Path(run_dir)
+    results_path = run / "results.csv"
+    if not results_path.exists():
+        raise FileNotFoundError(f"no results.csv in {run} (run `harness run` first)")
+    results = pd.read_csv(results_path, dtype={"method": str})
+    if results.empty:
+        raise ValueError(f"{results_path} has no rows")
+    manifest = json.loads((run / "manifest.json").read_text())
+    table = recognition_table(results)
+    bands = band_table(results)
+    write_atomic(run / "table1.md", to_markdown(table))
+    write_atomic(run / "table1.csv", table.to_csv(index=False))
+    write_atomic(run / "table1.tex", to_latex(
+        table[["method", "false_negatives", "false_positives"]],
+        caption=f"Ordnance recognition, {manifest['experiment']} (seed {manifest['seed']})"))
+    write_atomic(run / "bands.md", to_markdown(bands))
+    write_atomic(run / "fn_fp.png", fn_fp_bars(table))
+    if panels:
+        write_atomic(run / "detections.png", detection_panels(panels))
+    stereo_cols = [c for c in results.columns if c.startswith("stereo_")]
+    stereo = results.drop_duplicates("scene")[stereo_cols].median() if stereo_cols else None
+    frames = results["scene"].nunique()
+    lines = [
+        f"# {manifest['experiment']}: ordnance recognition (seed {manifest['seed']})",
+        "",
+        f"{frames} frames, {int(table['objects'].iloc[0])} ordnance items; range from "
+        f"{manifest['config'].get('pipeline', {}).get('range_source', 'stereo')}, holes "
+        f"filled by `{manifest['config'].get('pipeline', {}).get('fill', 'nearest')}`. "
+        f"Git {manifest['git_revision'][:10]}; run took {manifest['timings']['wall_s']:.1f} s "
+        f"({manifest['timings']['tasks_run']} tasks run, "
+        f"{manifest['timings']['tasks_reused']} reused).",
+        "",
+        "## Table 1",
+        "",
+        "`paper_fn` / `paper_fp`: Olson (2000), Table 1, on 48 real images (not these).",
+        "`first_miss_m`: the smallest range at which the method missed the object.",
+        "",
+        to_markdown(table),
+        "![false negatives and false positives per method](fn_fp.png)",
+        "",
+        "## False negatives per range band",
+        "",
+        to_markdown(bands),
+    ]
+    if panels:
+        lines += ["## Detections (green: correct, red: false; dotted: true axis)", "",
+                  "![detections](detections.png)", ""]
+    if stereo is not None:
+        lines += ["## Stereo (median over frames)", "",
+                  to_markdown(pd.DataFrame({"metric": stereo.index, "value": stereo.values})),
+                  ""]
+    if manifest.get("failures"):
+        lines += ["## Failed tasks", ""] + [f"- {f['scene']}: {f['error']}"
+                                             for f in manifest["failures"]] + [""]
+    lines += ["Files: [table1.md](table1.md), [table1.csv](table1.csv), "
+              "[table1.tex](table1.tex), [bands.md](bands.md), results.csv, manifest.json.", ""]
+    report = run / "report.md"
+    write_atomic(report, "\n".join(lines))
+    return report

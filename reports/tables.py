@@ -1,0 +1,90 @@
+"""Paper-style tables from a results table (pandas): Markdown, CSV and LaTeX."""
+
+from __future__ import annotations
+
+import itertools
+from importlib import resources
+
+import numpy as np
+import pandas as pd
+
+#: Range bands (metres) for the per-band table.
+RANGE_BANDS = (4.0, 10.0, 15.0, 20.0, 25.0, 30.0)
+
+
+def paper_table1() -> pd.DataFrame:
+    """Olson (2000), Table 1: the published false negatives and false positives (48 images,
+    one ordnance item each)."""
+    with resources.files("reports").joinpath("data/olson2000_table1.csv").open() as fh:
+        return pd.read_csv(fh, dtype={"method": str})
+
+
+def method_order(results: pd.DataFrame) -> list[str]:
+    """Methods in the order the experiment declared them (first appearance)."""
+    return list(dict.fromkeys(results["method"]))
+
+
+def recognition_table(results: pd.DataFrame, *, with_paper: bool = True) -> pd.DataFrame:
+    """One row per method: frames, objects, false negatives, false positives, and the
+    smallest range at which the method missed; with the paper's numbers alongside."""
+    g = results.groupby("method", sort=False)
+    table = pd.DataFrame({
+        "frames": g["scene"].nunique(),
+        "objects": g["objects"].sum(),
+        "false_negatives": g["false_negatives"].sum(),
+        "false_positives": g["false_positives"].sum(),
+        "first_miss_m": results[results["false_negatives"] > 0].groupby(
+            "method", sort=False)["range_m"].min(),
+    }).reindex(method_order(results))
+    table.index.name = "method"
+    table = table.reset_index()
+    if with_paper:
+        paper = paper_table1().rename(columns={"false_negatives": "paper_fn",
+                                               "false_positives": "paper_fp"})
+        table = table.merge(paper, on="method", how="left")
+    return table
+
+
+def band_table(results: pd.DataFrame, bands=RANGE_BANDS) -> pd.DataFrame:
+    """False negatives per range band (rows: methods; columns: bands), and per band the
+    number of objects."""
+    labels = [f"{lo:g}-{hi:g} m" for lo, hi in itertools.pairwise(bands)]
+    band = pd.cut(results["range_m"], list(bands), labels=labels, include_lowest=True)
+    fn = results.assign(band=band).pivot_table(index="method", columns="band",
+                                               values="false_negatives", aggfunc="sum",
+                                               observed=False).reindex(method_order(results))
+    objects = results.assign(band=band).drop_duplicates("scene").groupby(
+        "band", observed=False)["objects"].sum()
+    fn.loc["objects"] = objects
+    fn.columns = [str(c) for c in fn.columns]
+    return fn.reset_index().rename(columns={"index": "method"})
+
+
+def _fmt(v) -> str:
+    if isinstance(v, float):
+        if np.isnan(v):
+            return "-"
+        return f"{v:.1f}" if not v.is_integer() else f"{int(v)}"
+    return str(v)
+
+
+def to_markdown(table: pd.DataFrame) -> str:
+    cols = list(table.columns)
+    lines = ["| " + " | ".join(cols) + " |", "|" + "|".join("---" for _ in cols) + "|"]
+    for _, row in table.iterrows():
+        lines.append("| " + " | ".join(_fmt(row[c]) for c in cols) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def to_latex(table: pd.DataFrame, caption: str = "") -> str:
+    cols = list(table.columns)
+    esc = [c.replace("_", r"\_") for c in cols]
+    lines = [r"\begin{table}[t]", r"\centering", r"\begin{tabular}{l" + "r" * (len(cols) - 1)
+             + "}", r"\hline", " & ".join(esc) + r" \\", r"\hline"]
+    for _, row in table.iterrows():
+        lines.append(" & ".join(_fmt(row[c]).replace("_", r"\_") for c in cols) + r" \\")
+    lines += [r"\hline", r"\end{tabular}"]
+    if caption:
+        lines.append(rf"\caption{{{caption}}}")
+    lines.append(r"\end{table}")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,141 @@
+"""The runner end to end on a tiny experiment: local vs Dask, resume, failures, check."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pandas as pd
+import pytest
+
+import harness.runner as runner
+from harness.check import check, make_baseline
+from harness.runner import run_experiment
+
+TINY = """
+include = "table1.toml"
+name = "tiny"
+[scenes]
+count = 3
+seed = 7
+[[methods]]
+name = "2.0"
+sigma = 2.0
+[[methods]]
+name = "variable"
+sigma = "variable"
+"""
+# Arrays replace: the methods above are the only ones.
+
+STABLE = ["scene", "method", "candidates", "true_positives", "false_negatives",
+          "false_positives", "range_m"]
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    root = tmp_path_factory.mktemp("runner")
+    path = root / "tiny.toml"
+    path.write_text(TINY)
+    cache = root / "cache"
+    out = run_experiment(str(path), out=root / "local", workers=1, cache_root=cache, quiet=True)
+    return path, cache, out
+
+
+def test_local_run_writes_results_and_manifest(tiny):
+    _, _, out = tiny
+    results = pd.read_csv(out / "results.csv", dtype={"method": str})
+    assert len(results) == 3 * 2
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["experiment"] == "tiny" and manifest["seed"] == 7
+    assert len(manifest["frame_seeds"]) == 3 and manifest["failures"] == []
+    assert manifest["packages"]["numpy"]
+
+
+def test_rerun_reuses_every_task(tiny):
+    path, cache, out = tiny
+    run_experiment(str(path), out=out, workers=1, cache_root=cache, quiet=True)
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["timings"]["tasks_reused"] == 3 and manifest["timings"]["tasks_run"] == 0
+
+
+def test_dask_cluster_gives_the_local_results(tiny, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    path, cache, out = tiny
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        dask_out = run_experiment(str(path), out=tmp_path / "dask", dask=cluster.scheduler_address,
+                                  cache_root=cache, quiet=True)
+    a = pd.read_csv(out / "results.csv", dtype={"method": str})[STABLE]
+    b = pd.read_csv(dask_out / "results.csv", dtype={"method": str})[STABLE]
+    pd.testing.assert_frame_equal(a, b)
+
+
+def test_a_failing_task_is_recorded_and_the_others_kept(tiny, tmp_path, monkeypatch):
+    path, cache, _ = tiny
+    real = runner.recognition_task
+
+    def flaky(job):
+        if job[2]["name"].endswith("/01"):
+            raise ValueError("boom on purpose")
+        return real(job)
+
+    monkeypatch.setattr(runner, "recognition_task", flaky)
+    with pytest.raises(RuntimeError, match="1 of 3 tasks failed"):
+        run_experiment(str(path), out=tmp_path / "flaky", workers=1, cache_root=cache,
+                       quiet=True)
+    manifest = json.loads((tmp_path / "flaky" / "manifest.json").read_text())
+    assert manifest["failures"][0]["error"] == "ValueError: boom on purpose"
+    results = pd.read_csv(tmp_path / "flaky" / "results.csv")
+    assert results["scene"].nunique() == 2
+
+
+def test_killed_run_resumes_without_recomputing(tiny, tmp_path):
+    path, cache, out = tiny
+    run_dir = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "harness", "run", str(path), "--out", str(run_dir),
+           "--cache", str(cache), "--workers", "1", "--quiet"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    deadline = time.time() + 120
+    while time.time() < deadline and not list((run_dir / "tasks").glob("*.json")):
+        time.sleep(0.1)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    finished = len(list((run_dir / "tasks").glob("*.json")))
+    assert 1 <= finished
+    subprocess.run(cmd, check=True, timeout=300)
+    manifest = json.loads((run_dir / "manifest.json").read_text())
+    assert manifest["timings"]["tasks_reused"] == finished
+    assert manifest["timings"]["tasks_run"] == 3 - finished
+    a = pd.read_csv(out / "results.csv", dtype={"method": str})[STABLE]
+    b = pd.read_csv(run_dir / "results.csv", dtype={"method": str})[STABLE]
+    pd.testing.assert_frame_equal(a, b)
+
+
+def test_check_passes_on_its_baseline_and_fails_when_degraded(tiny, tmp_path):
+    _, _, out = tiny
+    base = tmp_path / "baseline.json"
+    base.write_text(json.dumps(make_baseline(out, {"false_negatives": 0,
+                                                   "false_positives": 1})))
+    ok, lines = check(out, base)
+    assert ok, lines
+    degraded = tmp_path / "degraded"
+    degraded.mkdir()
+    (degraded / "manifest.json").write_text((out / "manifest.json").read_text())
+    results = pd.read_csv(out / "results.csv", dtype={"method": str})
+    results.loc[results["method"] == "variable", "false_positives"] += 1
+    results.loc[results.index[0], "false_negatives"] += 1
+    results.to_csv(degraded / "results.csv", index=False)
+    ok, lines = check(degraded, base)
+    assert not ok
+    text = "\n".join(lines)
+    assert "REGRESSED" in text and "variable" in text
+
+
+def test_unknown_experiment_lists_shipped(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "harness", "run", "tabel1", "--out",
+                           str(tmp_path)], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2
+    assert "did you mean 'table1'" in proc.stderr and proc.stderr.count("\n") == 1
