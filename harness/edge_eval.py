@@ -1,0 +1,240 @@
+"""Edge maps against ground truth: the BSDS500 boundary benchmark protocol, and Pratt's FOM.
+
+Predicted and ground-truth edge pixels are matched one to one within a distance tolerance,
+maximising the number of matches and, among maximal matchings, minimising total distance.
+The pairs within the tolerance form a sparse bipartite graph; it is split into connected
+components (``scipy.sparse.csgraph.connected_components``) and each is solved exactly by
+``scipy.optimize.linear_sum_assignment`` on a dense cost matrix in which a missing pair
+costs more than any set of real ones, so that the optimum first matches as many pixels as
+possible, then the nearest ones. Deterministic: no random tie-breaking.
+
+ODS, OIS and AP follow the official MATLAB ``boundaryBench`` (``collect_eval_bdry``):
+thresholds ``linspace(1/(K+1), 1-1/(K+1), K)``, ``pb >= t``, thinning (``bwmorph thin``,
+here ``skimage.morphology.thin``, the same Lam-Lee-Suen algorithm), counts per annotator.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy import ndimage as ndi
+from scipy.optimize import linear_sum_assignment
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from skimage.morphology import thin
+
+
+def _offsets(radius: float) -> tuple[NDArray, NDArray, NDArray]:
+    r = int(np.floor(radius))
+    dy, dx = np.mgrid[-r:r + 1, -r:r + 1]
+    d = np.hypot(dy, dx)
+    keep = d <= radius
+    return dy[keep], dx[keep], d[keep]
+
+
+def match_edges(pred: ArrayLike, gt: ArrayLike, max_dist: float,
+                ) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """One-to-one matching of edge pixels within ``max_dist`` pixels.
+
+    Returns the matched pixels of ``pred`` and of ``gt`` as boolean maps.
+    """
+    p = np.asarray(pred, dtype=bool)
+    g = np.asarray(gt, dtype=bool)
+    if p.shape != g.shape or p.ndim != 2:
+        raise ValueError(f"`pred` and `gt` must be 2-D of one shape, got {p.shape}, {g.shape}")
+    if not (np.isfinite(max_dist) and max_dist >= 0):
+        raise ValueError(f"`max_dist` must be non-negative, got {max_dist!r}")
+    mp, mg = np.zeros_like(p), np.zeros_like(g)
+    pr, pc = np.nonzero(p)
+    gr, gc = np.nonzero(g)
+    if pr.size == 0 or gr.size == 0:
+        return mp, mg
+    h, w = p.shape
+    gid = np.full(p.shape, -1, np.int64)
+    gid[gr, gc] = np.arange(gr.size)
+    rows, cols, dists = [], [], []
+    for dy, dx, d in zip(*_offsets(max_dist), strict=True):
+        r, c = pr + dy, pc + dx
+        ok = (r >= 0) & (r < h) & (c >= 0) & (c < w)
+        j = np.full(pr.size, -1, np.int64)
+        j[ok] = gid[r[ok], c[ok]]
+        hit = j >= 0
+        rows.append(np.flatnonzero(hit))
+        cols.append(j[hit])
+        dists.append(np.full(np.count_nonzero(hit), d))
+    i = np.concatenate(rows)
+    j = np.concatenate(cols)
+    d = np.concatenate(dists)
+    if i.size == 0:
+        return mp, mg
+    # Only pixels with a candidate partner take part; the others stay unmatched.
+    ui, i = np.unique(i, return_inverse=True)
+    uj, j = np.unique(j, return_inverse=True)
+    n_p, n_g = ui.size, uj.size
+    graph = coo_matrix((np.ones(i.size), (i, n_p + j)), shape=(n_p + n_g, n_p + n_g))
+    n_comp, label = connected_components(graph, directed=False)
+    comp_p, comp_g = label[:n_p], label[n_p:]
+    order = np.argsort(comp_p[i], kind="stable")
+    i, j, d = i[order], j[order], d[order]
+    starts = np.searchsorted(comp_p[i], np.arange(n_comp + 1))
+    p_of = _members(comp_p, n_comp)
+    g_of = _members(comp_g, n_comp)
+    for k in range(n_comp):
+        lo, hi = starts[k], starts[k + 1]
+        if lo == hi:
+            continue
+        ps, gs = p_of[k], g_of[k]
+        if ps.size == 1 or gs.size == 1:  # one side has a single pixel: take the nearest
+            e = lo + int(np.argmin(d[lo:hi]))
+            rp, cg = np.array([i[e]]), np.array([j[e]])
+        else:
+            # Dense assignment on the component: a real pair costs its distance, a
+            # non-pair more than any set of real ones, so cardinality comes first.
+            big = (max_dist + 1.0) * (min(ps.size, gs.size) + 1)
+            cost = np.full((ps.size, gs.size), big)
+            cost[np.searchsorted(ps, i[lo:hi]), np.searchsorted(gs, j[lo:hi])] = d[lo:hi]
+            r, c = linear_sum_assignment(cost)
+            real = cost[r, c] < big
+            rp, cg = ps[r[real]], gs[c[real]]
+        mp[pr[ui[rp]], pc[ui[rp]]] = True
+        mg[gr[uj[cg]], gc[uj[cg]]] = True
+    return mp, mg
+
+
+def _members(label: NDArray, n: int) -> list[NDArray]:
+    """Sorted member indices of each label."""
+    order = np.argsort(label, kind="stable")
+    bounds = np.searchsorted(label[order], np.arange(n + 1))
+    return [order[bounds[k]:bounds[k + 1]] for k in range(n)]
+
+
+def fmeasure(r: float | NDArray, p: float | NDArray):
+    """``2 P R / (P + R)``, 0 where both are 0 (no NaN)."""
+    r, p = np.asarray(r, float), np.asarray(p, float)
+    s = p + r
+    return np.where(s > 0, 2 * p * r / np.where(s > 0, s, 1), 0.0)
+
+
+@dataclass(frozen=True)
+class Counts:
+    """Matched ground-truth pixels, ground-truth pixels, matched predictions, predictions."""
+
+    cntR: int
+    sumR: int
+    cntP: int
+    sumP: int
+
+    @property
+    def recall(self) -> float:
+        return self.cntR / self.sumR if self.sumR else 0.0
+
+    @property
+    def precision(self) -> float:
+        return self.cntP / self.sumP if self.sumP else 0.0
+
+    @property
+    def f(self) -> float:
+        return float(fmeasure(self.recall, self.precision))
+
+
+def edge_counts(pred: ArrayLike, gts: list[ArrayLike] | ArrayLike, max_dist: float) -> Counts:
+    """BSDS counts of one binary prediction against one or several annotations."""
+    p = np.asarray(pred, dtype=bool)
+    gts = [gts] if np.ndim(gts) == 2 else list(gts)
+    cntR = sumR = 0
+    matched_pred = np.zeros_like(p)
+    for g in gts:
+        g = np.asarray(g, dtype=bool)
+        mp, mg = match_edges(p, g, max_dist)
+        cntR += int(mg.sum())
+        sumR += int(g.sum())
+        matched_pred |= mp
+    return Counts(cntR, sumR, int(matched_pred.sum()), int(p.sum()))
+
+
+def precision_recall(pred: ArrayLike, gt: ArrayLike, max_dist: float = 2.0) -> dict[str, float]:
+    """Precision, recall and F of a binary edge map (one-to-one matching)."""
+    c = edge_counts(pred, gt, max_dist)
+    return {"precision": c.precision, "recall": c.recall, "f": c.f}
+
+
+def pratt_fom(pred: ArrayLike, gt: ArrayLike, alpha: float = 1.0 / 9.0) -> float:
+    """Pratt's figure of merit ``sum_pred 1 / (1 + alpha d**2) / max(N_gt, N_pred)``,
+    ``d`` the distance to the nearest ground-truth pixel; 1 for identical maps, 0 when
+    either is empty (and both empty gives 1)."""
+    p = np.asarray(pred, dtype=bool)
+    g = np.asarray(gt, dtype=bool)
+    n = max(int(p.sum()), int(g.sum()))
+    if n == 0:
+        return 1.0
+    if not g.any() or not p.any():
+        return 0.0
+    d = ndi.distance_transform_edt(~g)[p]
+    return float(np.sum(1.0 / (1.0 + alpha * d**2)) / n)
+
+
+def thresholds(k: int) -> NDArray[np.float64]:
+    """The benchmark's ``linspace(1/(K+1), 1-1/(K+1), K)``."""
+    return np.linspace(1.0 / (k + 1), 1.0 - 1.0 / (k + 1), k)
+
+
+def image_counts(pb: ArrayLike, gts: list[ArrayLike], *, n_thresholds: int = 99,
+                 max_dist_fraction: float = 0.0075, thin_maps: bool = True) -> NDArray:
+    """Counts ``(K, 4)`` = cntR, sumR, cntP, sumP per threshold for one soft map."""
+    pb = np.asarray(pb, dtype=np.float64)
+    max_dist = max_dist_fraction * float(np.hypot(*pb.shape))
+    out = np.zeros((n_thresholds, 4), np.int64)
+    for k, t in enumerate(thresholds(n_thresholds)):
+        b = pb >= t
+        if thin_maps and b.any():
+            b = thin(b)
+        c = edge_counts(b, gts, max_dist)
+        out[k] = (c.cntR, c.sumR, c.cntP, c.sumP)
+    return out
+
+
+def _max_f(t, r, p):
+    best = (t[0], r[0], p[0], float(fmeasure(r[0], p[0])))
+    d = np.linspace(0, 1, 100)
+    for i in range(1, len(t)):
+        tt = t[i] * d + t[i - 1] * (1 - d)
+        rr = r[i] * d + r[i - 1] * (1 - d)
+        pp = p[i] * d + p[i - 1] * (1 - d)
+        ff = fmeasure(rr, pp)
+        k = int(np.argmax(ff))
+        if ff[k] > best[3]:
+            best = (tt[k], rr[k], pp[k], float(ff[k]))
+    return best
+
+
+def _rp(c: NDArray) -> tuple[NDArray, NDArray]:
+    cntR, sumR, cntP, sumP = (c[..., i].astype(float) for i in range(4))
+    return cntR / (sumR + (sumR == 0)), cntP / (sumP + (sumP == 0))
+
+
+def benchmark(counts: list[NDArray], n_thresholds: int) -> dict[str, float]:
+    """ODS, OIS and AP from per-image counts (each ``(K, 4)``), as ``collect_eval_bdry``.
+
+    Returns ``ods_t``, ``ods_r``, ``ods_p``, ``ods`` (F), ``ois_r``, ``ois_p``, ``ois``, ``ap``.
+    """
+    t = thresholds(n_thresholds)
+    total = np.sum(counts, axis=0)
+    best_img = np.zeros(4, np.int64)
+    for c in counts:
+        r, p = _rp(c)
+        best_img += c[int(np.argmax(fmeasure(r, p)))]
+    R, P = _rp(total)
+    ods_t, ods_r, ods_p, ods_f = _max_f(t, R, P)
+    r_max, p_max = _rp(best_img)
+    ru, idx = np.unique(R, return_index=True)
+    pu = P[idx]
+    ri = np.linspace(0, 1, 101)
+    ap = 0.0
+    if ru.size > 1:
+        pi = np.interp(ri, ru, pu, left=np.nan, right=np.nan)
+        ap = float(np.nansum(pi) * 0.01)
+    return {"ods_t": float(ods_t), "ods_r": float(ods_r), "ods_p": float(ods_p),
+            "ods": ods_f, "ois_r": float(r_max), "ois_p": float(p_max),
+            "ois": float(fmeasure(r_max, p_max)), "ap": ap}
