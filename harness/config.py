@@ -19,7 +19,7 @@ from rangescale import ScaleBank
 from rangescale.ordnance import Cues
 
 EXPERIMENTS_DIR = Path(__file__).parent / "experiments"
-KINDS = ("recognition",)
+KINDS = ("recognition", "edges", "corners", "salience")
 
 
 def shipped_experiments() -> list[str]:

@@ -15,6 +15,7 @@ here ``skimage.morphology.thin``, the same Lam-Lee-Suen algorithm), counts per a
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -76,20 +77,26 @@ def match_edges(pred: ArrayLike, gt: ArrayLike, max_dist: float,
     graph = coo_matrix((np.ones(i.size), (i, n_p + j)), shape=(n_p + n_g, n_p + n_g))
     n_comp, label = connected_components(graph, directed=False)
     comp_p, comp_g = label[:n_p], label[n_p:]
-    order = np.argsort(comp_p[i], kind="stable")
-    i, j, d = i[order], j[order], d[order]
-    starts = np.searchsorted(comp_p[i], np.arange(n_comp + 1))
-    p_of = _members(comp_p, n_comp)
-    g_of = _members(comp_g, n_comp)
-    for k in range(n_comp):
-        lo, hi = starts[k], starts[k + 1]
-        if lo == hi:
-            continue
-        ps, gs = p_of[k], g_of[k]
-        if ps.size == 1 or gs.size == 1:  # one side has a single pixel: take the nearest
-            e = lo + int(np.argmin(d[lo:hi]))
-            rp, cg = np.array([i[e]]), np.array([j[e]])
-        else:
+    size_p = np.bincount(comp_p, minlength=n_comp)
+    size_g = np.bincount(comp_g, minlength=n_comp)
+    comp = comp_p[i]
+    # Components with one pixel on a side (most of them): its nearest partner, vectorised.
+    simple = (size_p[comp] == 1) | (size_g[comp] == 1)
+    if simple.any():
+        k = np.flatnonzero(simple)
+        k = k[np.lexsort((d[k], comp[k]))]
+        first = k[np.r_[True, comp[k][1:] != comp[k][:-1]]]
+        mp[pr[ui[i[first]]], pc[ui[i[first]]]] = True
+        mg[gr[uj[j[first]]], gc[uj[j[first]]]] = True
+    hard = np.flatnonzero(~simple)
+    if hard.size:
+        order = hard[np.argsort(comp[hard], kind="stable")]
+        i, j, d, comp = i[order], j[order], d[order], comp[order]
+        cuts = np.flatnonzero(np.r_[True, comp[1:] != comp[:-1], True])
+        p_of = _members(comp_p, n_comp)
+        g_of = _members(comp_g, n_comp)
+        for lo, hi in itertools.pairwise(cuts):
+            ps, gs = p_of[comp[lo]], g_of[comp[lo]]
             # Dense assignment on the component: a real pair costs its distance, a
             # non-pair more than any set of real ones, so cardinality comes first.
             big = (max_dist + 1.0) * (min(ps.size, gs.size) + 1)
@@ -97,9 +104,8 @@ def match_edges(pred: ArrayLike, gt: ArrayLike, max_dist: float,
             cost[np.searchsorted(ps, i[lo:hi]), np.searchsorted(gs, j[lo:hi])] = d[lo:hi]
             r, c = linear_sum_assignment(cost)
             real = cost[r, c] < big
-            rp, cg = ps[r[real]], gs[c[real]]
-        mp[pr[ui[rp]], pc[ui[rp]]] = True
-        mg[gr[uj[cg]], gc[uj[cg]]] = True
+            mp[pr[ui[ps[r[real]]]], pc[ui[ps[r[real]]]]] = True
+            mg[gr[uj[gs[c[real]]]], gc[uj[gs[c[real]]]]] = True
     return mp, mg
 
 

@@ -14,6 +14,7 @@ import numpy as np
 
 from rangescale import (
     ScaleBank,
+    baseline_edges,
     detect_edges,
     fill_holes,
     lindeberg_scale,
@@ -31,18 +32,21 @@ class Method:
     """One row of a results table.
 
     ``sigma`` is a number (constant scale), ``"variable"`` (``K / R`` from the range),
-    ``"lindeberg"`` (scale selection from the image), or ``None`` with ``union`` naming
-    the methods whose candidates are pooled (the paper's "all").
+    ``"lindeberg"`` (scale selection from the image); or ``union`` names the methods whose
+    candidates are pooled (the paper's "all"); or ``baseline`` names a classical operator
+    of :func:`rangescale.baseline_edges` (edge experiments only).
     """
 
     name: str
     sigma: float | str | None = None
     union: tuple[str, ...] = ()
+    baseline: str = ""
 
     def __post_init__(self) -> None:
-        kinds = (self.sigma is not None) + bool(self.union)
+        kinds = (self.sigma is not None) + bool(self.union) + bool(self.baseline)
         if kinds != 1:
-            raise ValueError(f"method {self.name!r}: give exactly one of `sigma` or `union`")
+            raise ValueError(f"method {self.name!r}: give exactly one of `sigma`, `union` "
+                             "or `baseline`")
         if isinstance(self.sigma, str) and self.sigma not in ("variable", "lindeberg"):
             raise ValueError(f"method {self.name!r}: unknown sigma {self.sigma!r}; use a "
                              "number, 'variable' or 'lindeberg'")
@@ -88,6 +92,29 @@ def frame_range(frame: Frame, cfg: PipelineConfig) -> tuple[np.ndarray, dict]:
     return filled, {f"stereo_{k}": v for k, v in quality.items()}
 
 
+def scale_constant(frame: Frame, cfg: PipelineConfig) -> float:
+    """``K = fx * size_fraction * D`` in pixel-metres."""
+    return frame.rig["fx"] * cfg.size_fraction * cfg.cues.diameter
+
+
+def method_sigma(frame: Frame, m: Method, cfg: PipelineConfig, range_m: np.ndarray):
+    """The scale a method smooths with: a float or a per-pixel map."""
+    if m.sigma == "variable":
+        return scale_from_range(range_m, scale_constant(frame, cfg), bank=cfg.bank).sigma
+    if m.sigma == "lindeberg":
+        return lindeberg_scale(frame.left, bank=cfg.bank)
+    return float(m.sigma)
+
+
+def method_edges(frame: Frame, m: Method, cfg: PipelineConfig, range_m: np.ndarray):
+    """A method's edge result (:class:`rangescale.EdgeResult`) or, for a baseline, its
+    binary edge map."""
+    if m.baseline:
+        return baseline_edges(frame.left, m.baseline)
+    return detect_edges(frame.left, method_sigma(frame, m, cfg, range_m), bank=cfg.bank,
+                        high_quantile=cfg.high_quantile, low_ratio=cfg.low_ratio)
+
+
 def run_methods(frame: Frame, methods: list[Method], cfg: PipelineConfig,
                 ) -> tuple[dict[str, Candidates], dict[str, float], dict]:
     """Candidates of every method on one frame, the time each took, and frame facts."""
@@ -95,23 +122,18 @@ def run_methods(frame: Frame, methods: list[Method], cfg: PipelineConfig,
     range_m, facts = frame_range(frame, cfg)
     facts["time_range_s"] = time.perf_counter() - t0
     fx = frame.rig["fx"]
-    K = fx * cfg.size_fraction * cfg.cues.diameter
+    sm = scale_from_range(range_m, scale_constant(frame, cfg), bank=cfg.bank)
+    facts["sigma_clamped_fraction"] = (sm.n_below + sm.n_above) / sm.sigma.size
     out: dict[str, Candidates] = {}
     times: dict[str, float] = {}
     for m in methods:
         if m.union:
             continue
+        if m.baseline:
+            raise ValueError(f"method {m.name!r}: baselines give no gradients to recognise "
+                             "ordnance from; use them in edge experiments")
         t = time.perf_counter()
-        if m.sigma == "variable":
-            sm = scale_from_range(range_m, K, bank=cfg.bank)
-            sigma = sm.sigma
-            facts["sigma_clamped_fraction"] = (sm.n_below + sm.n_above) / sm.sigma.size
-        elif m.sigma == "lindeberg":
-            sigma = lindeberg_scale(frame.left, bank=cfg.bank)
-        else:
-            sigma = float(m.sigma)
-        res = detect_edges(frame.left, sigma, bank=cfg.bank, high_quantile=cfg.high_quantile,
-                           low_ratio=cfg.low_ratio)
+        res = method_edges(frame, m, cfg, range_m)
         out[m.name] = find_ordnance(res.edges, res.orientation, range_m, fx,
                                     magnitude=res.magnitude, cues=cfg.cues)
         times[m.name] = time.perf_counter() - t

@@ -24,13 +24,18 @@ import pandas as pd
 
 from harness.config import load_experiment
 from harness.executor import run_tasks
-from harness.tasks import recognition_task
+from harness.tasks import corners_task, edges_task, recognition_task, salience_task
 from scenes.cache import FrameCache
 from scenes.families import family_specs
 from scenes.frame import atomic_write_text
 
 _PACKAGES = ("numpy", "scipy", "opencv-python-headless", "scikit-image", "pandas", "trimesh",
              "pyrender", "PyOpenGL")
+
+
+#: The task function of each experiment kind.
+TASKS = {"recognition": recognition_task, "edges": edges_task, "corners": corners_task,
+         "salience": salience_task}
 
 
 def _git_revision() -> str:
@@ -90,7 +95,8 @@ def run_experiment(experiment: str, *, seed: int | None = None, out: str | Path 
     t0 = time.perf_counter()
     failures = []
     jobs = [(experiment, overrides, s.to_dict(), str(cache.root)) for s in todo]
-    for i, result, err in run_tasks(recognition_task, jobs, workers=workers, dask=dask,
+    task = TASKS[exp.kind]
+    for i, result, err in run_tasks(task, jobs, workers=workers, dask=dask,
                                     desc=exp.name, quiet=quiet):
         spec = todo[i]
         if err:
@@ -110,10 +116,11 @@ def run_experiment(experiment: str, *, seed: int | None = None, out: str | Path 
                 rows.extend(data["rows"])
     table = pd.DataFrame(rows)
     atomic_write_text(run_dir / "results.csv", table.to_csv(index=False))
-    if not table.empty:
+    if not table.empty and "time_method_s" in table:
         task_times = table.groupby("scene")["time_method_s"].sum().tolist()
     manifest = {
-        "experiment": exp.name, "experiment_source": str(experiment), "version": exp.version,
+        "experiment": exp.name, "kind": exp.kind, "experiment_source": str(experiment),
+        "version": exp.version,
         "config": exp.raw, "config_hash": config_hash, "seed": exp.seed,
         "frame_seeds": [s.seed for s in specs], "scenes": [s.name for s in specs],
         "git_revision": _git_revision(), "packages": _versions(),

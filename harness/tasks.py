@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import itertools
+import json
+
 from scenes.cache import FrameCache
 from scenes.spec import SceneSpec
 
@@ -57,3 +60,152 @@ def recognition_task(job: tuple[str, dict, dict, str]) -> dict:
             "candidates": {m: c.to_records() for m, c in cands.items()},
             "correct": {m.name: score_frame(cands[m.name], frame.instance, frame.records,
                                             fx).correct.tolist() for m in exp.methods}}
+
+
+def _load(job):
+    from harness.config import load_experiment
+
+    experiment_ref, overrides, spec_dict, root = job
+    exp = load_experiment(experiment_ref, **overrides)
+    spec = SceneSpec.from_dict(spec_dict)
+    return exp, spec, FrameCache(root).get(spec)
+
+
+def edges_task(job: tuple[str, dict, dict, str]) -> dict:
+    """One frame of an edge experiment: each method's edge map against the exact ground
+    truth edges (one-to-one matching), per range band, and over a threshold sweep."""
+    import numpy as np
+
+    from harness.edge_eval import edge_counts, image_counts, match_edges, pratt_fom
+    from harness.pipeline import frame_range, method_edges
+    from rangescale.baselines import baseline_response
+    from rangescale.edges import nonmax_suppression
+
+    exp, spec, frame = _load(job)
+    metrics = exp.metrics
+    tol = float(metrics.get("tolerance_px", 2.0))
+    bands = list(metrics.get("range_bands", [2, 5, 10, 20, 40]))
+    sweep = int(metrics.get("thresholds", 9))
+    range_m, facts = frame_range(frame, exp.pipeline)
+    gt = frame.edges
+    r_gt = np.nan_to_num(frame.range, nan=np.inf)
+    rows = []
+    for m in exp.methods:
+        res = method_edges(frame, m, exp.pipeline, range_m)
+        if m.baseline:
+            edges, soft = res, baseline_response(frame.left, m.baseline)
+        else:
+            edges = res.edges
+            soft = np.where(nonmax_suppression(res.gx, res.gy, res.magnitude),
+                            res.magnitude, 0.0)
+        on = soft > 0
+        scale = float(np.quantile(soft[on], 0.98)) if on.any() else 1.0
+        soft = np.clip(soft / scale, 0, 1)
+        c = edge_counts(edges, gt, tol)
+        mp, mg = match_edges(edges, gt, tol)
+        per_band = []
+        for lo, hi in itertools.pairwise(bands):
+            sel = (r_gt >= lo) & (r_gt < hi)
+            per_band.append([int((mg & sel).sum()), int((gt & sel).sum()),
+                             int((mp & sel).sum()), int((edges & sel).sum())])
+        counts = image_counts(soft, [gt], n_thresholds=sweep, max_dist_fraction=tol / float(
+            np.hypot(*gt.shape)), thin_maps=False)
+        rows.append({"experiment": exp.name, "scene": spec.name,
+                     "scene_hash": spec.content_hash(), "method": m.name,
+                     "precision": c.precision, "recall": c.recall,
+                     "f": c.f, "pratt": pratt_fom(edges, gt), "edge_pixels": int(edges.sum()),
+                     "gt_pixels": int(gt.sum()), "bands": json.dumps(per_band),
+                     "sweep": json.dumps(counts.tolist()), **facts})
+    return {"rows": rows}
+
+
+def corners_task(job: tuple[str, dict, dict, str]) -> dict:
+    """One frame of a corner experiment: Foerstner corners per square metre of visible
+    ground, per range band."""
+    import numpy as np
+
+    from harness.pipeline import frame_range, method_sigma
+    from rangescale import detect_corners
+
+    exp, spec, frame = _load(job)
+    bands = list(exp.metrics.get("range_bands", [3, 6, 10, 15, 22, 32]))
+    range_m, facts = frame_range(frame, exp.pipeline)
+    area = ground_area_per_pixel(frame)
+    r_gt = np.nan_to_num(frame.range, nan=np.inf)
+    rows = []
+    for m in exp.methods:
+        sigma = method_sigma(frame, m, exp.pipeline, range_m)
+        corners = detect_corners(frame.left, sigma, bank=exp.pipeline.bank,
+                                 q_min=float(exp.metrics.get("q_min", 0.5)))
+        cr = r_gt[corners[:, 0], corners[:, 1]] if len(corners) else np.zeros(0)
+        density = []
+        for lo, hi in itertools.pairwise(bands):
+            sel = (r_gt >= lo) & (r_gt < hi)
+            n = int(((cr >= lo) & (cr < hi)).sum())
+            a = float(area[sel].sum())
+            density.append(n / a if a > 0 else float("nan"))
+        rows.append({"experiment": exp.name, "scene": spec.name,
+                     "scene_hash": spec.content_hash(), "method": m.name,
+                     "corners": len(corners), "density": json.dumps(density), **facts})
+    return {"rows": rows}
+
+
+def ground_area_per_pixel(frame):
+    """World area (m^2) each pixel covers on the surface it sees, taking the surface as
+    horizontal: ``R**2 * solid_angle / cos(incidence)`` with the pixel's solid angle
+    ``cos(a)**3 / (fx fy)`` (``a`` its angle off the optical axis), which is
+    ``Z**2 cos(a) / (fx fy cos(incidence))``; 0 where nothing was hit."""
+    import numpy as np
+
+    rig = frame.rig
+    h, w = frame.depth.shape
+    u = (np.arange(w) - rig["cx"]) / rig["fx"]
+    v = (np.arange(h) - rig["cy"]) / rig["fy"]
+    rays = np.stack(np.broadcast_arrays(u[None, :], v[:, None], np.ones((h, w))), -1)
+    world = rays @ np.asarray(rig["left_pose"])[:3, :3].T
+    norm = np.linalg.norm(world, axis=-1)
+    cos_inc = np.abs(world[..., 2]) / norm
+    cos_axis = 1.0 / norm  # the camera-frame ray has z = 1
+    z = np.nan_to_num(frame.depth, nan=0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a = z**2 * cos_axis / (rig["fx"] * rig["fy"]) / np.maximum(cos_inc, 1e-3)
+    return np.where(z > 0, a, 0.0)
+
+
+#: The measures compared by the salience experiment: (image version, range version);
+#: higher ranks first, so curvatures are negated.
+SALIENCE_PAIRS = {"strength": ("strength_px", "strength_m"),
+                  "length": ("length_px", "length_m"),
+                  "straightness": ("curvature_px", "curvature_m")}
+
+
+def salience_task(job: tuple[str, dict, dict, str]) -> dict:
+    """One frame of the salience experiment: chains of the variable-scale edges, labelled
+    object boundary (most pixels within 2 px of an object's silhouette) or terrain
+    texture (none), with every salience measure."""
+    import cv2
+    import numpy as np
+
+    from harness.pipeline import frame_range, method_edges
+    from rangescale.chains import link_edges
+    from rangescale.salience import chain_salience
+
+    exp, spec, frame = _load(job)
+    range_m, _facts = frame_range(frame, exp.pipeline)
+    rows = []
+    objects = frame.edges_occluding & (frame.instance >= 2)
+    # Silhouettes of objects: the object-side contour and the ground pixels beside it.
+    near = cv2.dilate(objects.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
+    for m in exp.methods:
+        res = method_edges(frame, m, exp.pipeline, range_m)
+        chains = link_edges(res.edges)
+        keep = chains.sizes >= int(exp.metrics.get("min_chain", 8))
+        sal = chain_salience(chains, res.magnitude, res.orientation, range_m, frame.rig["fx"])
+        frac = np.bincount(chains.label, chains.sample(near).astype(float),
+                           minlength=len(chains)) / np.maximum(chains.sizes, 1)
+        for k in np.flatnonzero(keep & ((frac >= 0.5) | (frac == 0))):
+            rows.append({"experiment": exp.name, "scene": spec.name,
+                         "scene_hash": spec.content_hash(), "method": m.name, "chain": int(k),
+                         "object": bool(frac[k] >= 0.5), "pixels": int(chains.sizes[k]),
+                         **{name: float(v[k]) for name, v in sal.items()}})
+    return {"rows": rows}

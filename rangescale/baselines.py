@@ -46,36 +46,56 @@ def difference_of_gaussians(image: ArrayLike, sigma: float = 1.0, *,
     return filter_at(img, sigma, "smooth") - filter_at(img, ratio * sigma, "smooth")
 
 
+GRADIENT_OPERATORS = ("sobel", "prewitt", "scharr", "roberts")
+BASELINES = (*GRADIENT_OPERATORS, "log", "dog")
+
+
+def baseline_response(image: ArrayLike, operator: str = "sobel") -> NDArray[np.float64]:
+    """A classical operator's edge strength, already thin: for gradient operators their
+    magnitude after non-maximum suppression; for ``"log"`` (sigma 2) and ``"dog"`` (sigma
+    1, ratio 1.6) the jump across each zero crossing. Zero off the edges."""
+    check_choice(operator, BASELINES, "operator")
+    img = as_image(image)
+    if operator in ("log", "dog"):
+        if operator == "log":
+            band = 4.0 * ndi.gaussian_laplace(img.astype(np.float64), 2.0)
+        else:
+            band = difference_of_gaussians(img, 1.0).astype(np.float64)
+        return _crossing_strength(band)
+    mag = gradient_magnitude(img, operator).astype(np.float32)
+    thin = nonmax_suppression(filter_at(img, 1.0, "dx"), filter_at(img, 1.0, "dy"), mag)
+    return np.where(thin, mag, 0.0).astype(np.float64)
+
+
 def baseline_edges(image: ArrayLike, operator: str = "sobel", *,
                    quantile: float = 0.9) -> NDArray[np.bool_]:
-    """Binary edges from a classical operator: gradient operators are thinned by
-    non-maximum suppression and thresholded at ``quantile`` of their magnitude; ``"log"``
-    is :func:`marr_hildreth` at sigma 2; ``"dog"`` takes zero crossings of the DoG."""
-    known = ("sobel", "prewitt", "scharr", "roberts", "log", "dog")
-    check_choice(operator, known, "operator")
+    """Binary edges from a classical operator: gradient operators thinned by non-maximum
+    suppression and thresholded at ``quantile`` of their magnitude over the image; ``"log"``
+    and ``"dog"`` keep the zero crossings whose jump exceeds the 0.75 quantile of all
+    crossings' jumps."""
     if not 0.0 <= quantile <= 1.0:
         raise ValueError(f"`quantile` must be between 0 and 1, got {quantile!r}")
-    img = as_image(image)
-    if operator == "log":
-        return marr_hildreth(img)
-    if operator == "dog":
-        return zero_crossings(difference_of_gaussians(img, 1.0))
-    mag = gradient_magnitude(img, operator).astype(np.float32)
-    gx = filter_at(img, 1.0, "dx")
-    gy = filter_at(img, 1.0, "dy")
-    thin = nonmax_suppression(gx, gy, mag)
-    return thin & (mag > np.quantile(mag, quantile))
+    check_choice(operator, BASELINES, "operator")
+    response = baseline_response(image, operator)
+    if operator in ("log", "dog"):
+        on = response > 0
+        return on & (response > np.quantile(response[on], 0.75)) if on.any() else on
+    mag = gradient_magnitude(image, operator)
+    return (response > 0) & (response > np.quantile(mag, quantile))
+
+
+def _crossing_strength(r: NDArray[np.float64]) -> NDArray[np.float64]:
+    down = np.zeros(r.shape)
+    down[:-1] = np.where(r[:-1] * r[1:] < 0, np.abs(r[:-1] - r[1:]), 0.0)
+    right = np.zeros(r.shape)
+    right[:, :-1] = np.where(r[:, :-1] * r[:, 1:] < 0, np.abs(r[:, :-1] - r[:, 1:]), 0.0)
+    return np.maximum(down, right)
 
 
 def zero_crossings(response: ArrayLike, threshold: float | None = None) -> NDArray[np.bool_]:
     """Pixels where a band-pass ``response`` changes sign to the right or downwards, with a
     jump above ``threshold`` (default: the 0.75 quantile of all crossings' jumps)."""
-    r = np.asarray(response, dtype=np.float64)
-    down = np.zeros(r.shape)
-    down[:-1] = np.where(r[:-1] * r[1:] < 0, np.abs(r[:-1] - r[1:]), 0.0)
-    right = np.zeros(r.shape)
-    right[:, :-1] = np.where(r[:, :-1] * r[:, 1:] < 0, np.abs(r[:, :-1] - r[:, 1:]), 0.0)
-    strength = np.maximum(down, right)
+    strength = _crossing_strength(np.asarray(response, dtype=np.float64))
     crossing = strength > 0
     if not crossing.any():
         return crossing

@@ -45,10 +45,15 @@ def recognition_table(results: pd.DataFrame, *, with_paper: bool = True) -> pd.D
     return table
 
 
+def band_labels(bands) -> list[str]:
+    """``["4-10 m", ...]`` for band edges ``[4, 10, ...]``."""
+    return [f"{lo:g}-{hi:g} m" for lo, hi in itertools.pairwise(bands)]
+
+
 def band_table(results: pd.DataFrame, bands=RANGE_BANDS) -> pd.DataFrame:
     """False negatives per range band (rows: methods; columns: bands), and per band the
     number of objects."""
-    labels = [f"{lo:g}-{hi:g} m" for lo, hi in itertools.pairwise(bands)]
+    labels = band_labels(bands)
     band = pd.cut(results["range_m"], list(bands), labels=labels, include_lowest=True)
     fn = results.assign(band=band).pivot_table(index="method", columns="band",
                                                values="false_negatives", aggfunc="sum",
@@ -64,7 +69,7 @@ def _fmt(v) -> str:
     if isinstance(v, float):
         if np.isnan(v):
             return "-"
-        return f"{v:.1f}" if not v.is_integer() else f"{int(v)}"
+        return f"{int(v)}" if v.is_integer() else f"{v:.3g}"
     return str(v)
 
 

@@ -74,14 +74,14 @@ def test_dask_cluster_gives_the_local_results(tiny, tmp_path):
 
 def test_a_failing_task_is_recorded_and_the_others_kept(tiny, tmp_path, monkeypatch):
     path, cache, _ = tiny
-    real = runner.recognition_task
+    real = runner.TASKS["recognition"]
 
     def flaky(job):
         if job[2]["name"].endswith("/01"):
             raise ValueError("boom on purpose")
         return real(job)
 
-    monkeypatch.setattr(runner, "recognition_task", flaky)
+    monkeypatch.setitem(runner.TASKS, "recognition", flaky)
     with pytest.raises(RuntimeError, match="1 of 3 tasks failed"):
         run_experiment(str(path), out=tmp_path / "flaky", workers=1, cache_root=cache,
                        quiet=True)

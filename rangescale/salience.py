@@ -1,0 +1,75 @@
+"""Edge salience with range (paper section 6): length, strength and straightness of
+chains, each in an image version and a range-normalised one.
+
+For chain pixel ``i`` with step weight ``s_i`` (half of each adjacent step, 1 or sqrt 2
+pixels, so that a chain's weights sum to its length), magnitude ``m_i``, gradient
+direction ``theta_i`` and range ``R_i``::
+
+    length_px   = sum s_i                 length_m    = sum s_i R_i / fx
+    strength_px = sum m_i s_i             strength_m  = sum m_i s_i R_i / fx
+    curvature_px = mean |d theta| / step  curvature_m = mean |d theta| / (step R / fx)
+
+``curvature_m`` is the world curvature (rad per metre): the same bend seen farther away
+turns faster per pixel, so dividing by the step's world length makes it range-free.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from rangescale.chains import Chains
+
+
+def chain_salience(chains: Chains, magnitude: ArrayLike, orientation: ArrayLike,
+                   range_m: ArrayLike, fx: float) -> dict[str, NDArray[np.float64]]:
+    """Salience measures of every chain (arrays of length ``len(chains)``).
+
+    Returns ``length_px``, ``length_m``, ``strength_px``, ``strength_m``, ``curvature_px``,
+    ``curvature_m`` (NaN for chains of fewer than 3 pixels and junction clusters) and
+    ``range_m`` (median range along the chain).
+    """
+    if not (np.isfinite(fx) and fx > 0):
+        raise ValueError(f"`fx` must be positive, got {fx!r}")
+    r = chains.sample(range_m).astype(np.float64)
+    if not np.isfinite(r).all() or (r <= 0).any():
+        raise ValueError("`range_m` must be finite and positive on the chains (fill holes)")
+    m = chains.sample(magnitude).astype(np.float64)
+    th = chains.sample(orientation).astype(np.float64)
+    k = len(chains)
+    label = chains.label
+    n = label.size
+    same = np.zeros(max(n - 1, 0), bool)
+    if n > 1:
+        same = (label[1:] == label[:-1]) & ~chains.junction[label[1:]]
+    step = np.hypot(np.diff(chains.rows), np.diff(chains.cols)).astype(np.float64)
+    step = np.where(same, step, 0.0)
+    weight = np.zeros(n)
+    weight[:-1] += 0.5 * step
+    weight[1:] += 0.5 * step
+    # Every pixel counts at least one pixel length (isolated pixels, junction clusters).
+    weight = np.where(weight > 0, weight, 1.0)
+    ends = np.r_[True, ~same] | np.r_[~same, True]
+    weight = np.where(ends & (weight < 1.0), weight + 0.5, weight)
+    world = weight * r / fx
+
+    def per_chain(values):
+        return np.bincount(label, values, minlength=k)
+
+    dtheta = np.abs(np.angle(np.exp(1j * np.diff(th)))) if n > 1 else np.zeros(0)
+    steps_r = 0.5 * (r[1:] + r[:-1]) if n > 1 else np.zeros(0)
+    seg = label[1:][same] if n > 1 else np.zeros(0, np.intp)
+    count = np.bincount(seg, minlength=k).astype(np.float64)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        curv_px = np.bincount(seg, (dtheta / step)[same] if n > 1 else [], minlength=k) / count
+        curv_m = np.bincount(seg, (dtheta / (step * steps_r / fx))[same] if n > 1 else [],
+                             minlength=k) / count
+    short = (chains.sizes < 3) | chains.junction
+    curv_px[short] = np.nan
+    curv_m[short] = np.nan
+    order = np.lexsort((r, label))
+    mid = chains.start[:-1] + chains.sizes // 2
+    median_r = r[order][np.minimum(mid, n - 1)] if n else np.zeros(0)
+    return {"length_px": per_chain(weight), "length_m": per_chain(world),
+            "strength_px": per_chain(m * weight), "strength_m": per_chain(m * world),
+            "curvature_px": curv_px, "curvature_m": curv_m, "range_m": median_r}

@@ -1,0 +1,141 @@
+"""Reports of edge and corner experiments: F per method and range band, ODS / OIS over a
+threshold sweep, corner density over range, and figure panels."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+
+from reports._io import write_atomic
+from reports.figures import _png, image_grid
+from reports.tables import band_labels, method_order, to_markdown
+
+
+def _f(r, p):
+    s = r + p
+    return np.where(s > 0, 2 * r * p / np.where(s > 0, s, 1), 0.0)
+
+
+def summarise_edges(results: pd.DataFrame, bands: list[float], n_thresholds: int,
+                    benchmark) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Summary and per-band tables. ``benchmark`` computes ODS/OIS/AP from per-image
+    sweep counts (``harness.edge_eval.benchmark``; passed in, reports imports nothing of
+    the harness)."""
+    rows, band_rows = [], []
+    for m in method_order(results):
+        sub = results[results["method"] == m]
+        b = np.sum([np.asarray(json.loads(x), float) for x in sub["bands"]], axis=0)
+        r_b = b[:, 0] / np.maximum(b[:, 1], 1)
+        p_b = b[:, 2] / np.maximum(b[:, 3], 1)
+        band_rows.append({"method": m, **dict(zip(band_labels(bands), _f(r_b, p_b).round(3),
+                                                  strict=True))})
+        counts = [np.asarray(json.loads(x)) for x in sub["sweep"]]
+        bench = benchmark(counts, n_thresholds)
+        rows.append({"method": m, "precision": sub["precision"].mean(),
+                     "recall": sub["recall"].mean(), "f": sub["f"].mean(),
+                     "pratt": sub["pratt"].mean(), "ods": bench["ods"], "ois": bench["ois"],
+                     "ap": bench["ap"]})
+    summary = pd.DataFrame(rows).round(3)
+    return summary, pd.DataFrame(band_rows)
+
+
+def f_versus_range(band_table: pd.DataFrame) -> bytes:
+    fig, ax = plt.subplots(figsize=(6.4, 3.6))
+    labels = [c for c in band_table.columns if c != "method"]
+    x = np.arange(len(labels))
+    for _, row in band_table.iterrows():
+        bold = row["method"] in ("variable",)
+        ax.plot(x, [row[c] for c in labels], marker="o", lw=2.5 if bold else 1.2,
+                label=row["method"])
+    ax.set_xticks(x, labels)
+    ax.set_xlabel("range band")
+    ax.set_ylabel("F (2 px, one-to-one)")
+    ax.set_ylim(0, 1)
+    ax.legend(fontsize=7, ncol=2, frameon=False)
+    ax.spines[["top", "right"]].set_visible(False)
+    return _png(fig)
+
+
+def density_versus_range(results: pd.DataFrame, bands) -> tuple[pd.DataFrame, bytes]:
+    labels = band_labels(bands)
+    rows = []
+    for m in method_order(results):
+        d = np.nanmean([json.loads(x) for x in results[results["method"] == m]["density"]],
+                       axis=0)
+        ok = np.isfinite(d) & (d > 0)
+        cv = float(np.std(np.log(d[ok]))) if ok.sum() > 1 else float("nan")
+        rows.append({"method": m, **dict(zip(labels, np.round(d, 3), strict=True)),
+                     "flatness_sd_log": round(cv, 3)})
+    table = pd.DataFrame(rows)
+    fig, ax = plt.subplots(figsize=(6.4, 3.6))
+    for _, row in table.iterrows():
+        ax.semilogy(range(len(labels)), [row[c] for c in labels], marker="o",
+                    label=row["method"])
+    ax.set_xticks(range(len(labels)), labels)
+    ax.set_xlabel("range band")
+    ax.set_ylabel("corners per m$^2$ of ground")
+    ax.legend(fontsize=8, frameon=False)
+    ax.spines[["top", "right"]].set_visible(False)
+    return table, _png(fig)
+
+
+def write_edges_report(run_dir: str | Path, benchmark, *, panel: dict | None = None,
+                       photos: dict | None = None) -> Path:
+    """``edges.md``, ``bands.md``, ``f_vs_range.png``, optional panels, ``report.md``."""
+    run = Path(run_dir)
+    results = pd.read_csv(run / "results.csv", dtype={"method": str})
+    manifest = json.loads((run / "manifest.json").read_text())
+    metrics = manifest["config"].get("metrics", {})
+    bands = metrics.get("range_bands", [2, 4, 6, 10, 16, 40])
+    summary, band_table = summarise_edges(results, bands, int(metrics.get("thresholds", 9)),
+                                          benchmark)
+    write_atomic(run / "edges.md", to_markdown(summary))
+    write_atomic(run / "edges.csv", summary.to_csv(index=False))
+    write_atomic(run / "bands.md", to_markdown(band_table))
+    write_atomic(run / "f_vs_range.png", f_versus_range(band_table))
+    lines = [f"# {manifest['experiment']}: edges against exact ground truth "
+             f"(seed {manifest['seed']})", "",
+             f"{results['scene'].nunique()} frames; one-to-one matching within "
+             f"{metrics.get('tolerance_px', 2.0)} px; P, R, F per image averaged; ODS / OIS / "
+             f"AP over {metrics.get('thresholds', 9)} thresholds of the thinned magnitude "
+             "(BSDS protocol).", "", to_markdown(summary), "## F per range band", "",
+             to_markdown(band_table), "![F versus range](f_vs_range.png)", ""]
+    if panel:
+        write_atomic(run / "panel.png", image_grid(**panel))
+        lines += ["## Edge maps (the paper's Fig. 3)", "", "![panel](panel.png)", ""]
+    if photos:
+        write_atomic(run / "photographs.png", image_grid(**photos))
+        lines += ["## Photographs with the range of a ground plane", "",
+                  "![photographs](photographs.png)", ""]
+    report = run / "report.md"
+    write_atomic(report, "\n".join(lines))
+    return report
+
+
+def write_corners_report(run_dir: str | Path, *, panel: dict | None = None) -> Path:
+    run = Path(run_dir)
+    results = pd.read_csv(run / "results.csv", dtype={"method": str})
+    manifest = json.loads((run / "manifest.json").read_text())
+    bands = manifest["config"].get("metrics", {}).get("range_bands", [3, 5, 8, 12, 18, 27, 40])
+    table, png = density_versus_range(results, bands)
+    write_atomic(run / "density.md", to_markdown(table))
+    write_atomic(run / "density.png", png)
+    lines = [f"# {manifest['experiment']}: corner density over range (seed {manifest['seed']})",
+             "", "Foerstner corners per square metre of visible ground (mean over frames). "
+             "`flatness_sd_log`: standard deviation of log density across bands (0 = the "
+             "same density at every range).", "", to_markdown(table),
+             "![density](density.png)", ""]
+    if panel:
+        write_atomic(run / "panel.png", image_grid(**panel))
+        lines += ["## Corners (the paper's Fig. 6)", "", "![panel](panel.png)", ""]
+    report = run / "report.md"
+    write_atomic(report, "\n".join(lines))
+    return report
