@@ -19,7 +19,7 @@ from rangescale import ScaleBank
 from rangescale.ordnance import Cues
 
 EXPERIMENTS_DIR = Path(__file__).parent / "experiments"
-KINDS = ("recognition", "edges", "corners", "salience")
+KINDS = ("recognition", "edges", "corners", "salience", "holes")
 
 
 def shipped_experiments() -> list[str]:
@@ -70,13 +70,22 @@ class Experiment:
     name: str
     version: int
     kind: str
-    family: str
-    count: int
+    family: str | tuple[str, ...]
+    count: int | tuple[int, ...]
     seed: int
     pipeline: PipelineConfig
     methods: tuple[Method, ...]
     metrics: dict
     raw: dict
+
+    def scene_specs(self) -> list:
+        """The experiment's scene specs, family after family."""
+        from scenes.families import family_specs
+
+        if isinstance(self.family, tuple):
+            return [s for f, c in zip(self.family, self.count, strict=True)
+                    for s in family_specs(f, c, self.seed)]
+        return family_specs(self.family, self.count, self.seed)
 
     @property
     def config_hash(self) -> str:
@@ -131,8 +140,16 @@ def load_experiment(name_or_path: str | Path, *, seed: int | None = None) -> Exp
     names = [m.name for m in methods]
     if len(set(names)) != len(names):
         raise ValueError(f"experiment {data['name']!r} has duplicate method names: {names}")
+    family, count = scenes.get("family", "table1"), scenes.get("count", 48)
+    if isinstance(family, list):
+        count = count if isinstance(count, list) else [count] * len(family)
+        if len(count) != len(family):
+            raise ValueError(f"[scenes] has {len(family)} families but {len(count)} counts")
+        family, count = tuple(map(str, family)), tuple(map(int, count))
+    else:
+        family, count = str(family), int(count)
     return Experiment(
         name=str(data["name"]), version=int(data.get("version", 1)), kind=data["kind"],
-        family=str(scenes.get("family", "table1")), count=int(scenes.get("count", 48)),
+        family=family, count=count,
         seed=int(scenes.get("seed", 0)), pipeline=pipeline, methods=tuple(methods),
         metrics=dict(_table(data, "metrics")), raw=data)

@@ -183,6 +183,10 @@ def report_run(run_dir: str | Path, cache_root: str | Path | None = None) -> Pat
                                   photos=photograph_panel())
     if kind == "corners":
         return write_corners_report(run, panel=corner_panel(run, cache_root))
+    if kind == "holes":
+        from reports.holes import write_holes_report
+
+        return write_holes_report(run)
     if kind == "salience":
         from harness.tasks import SALIENCE_PAIRS
         from reports.salience import write_salience_report

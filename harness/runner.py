@@ -24,9 +24,14 @@ import pandas as pd
 
 from harness.config import load_experiment
 from harness.executor import run_tasks
-from harness.tasks import corners_task, edges_task, recognition_task, salience_task
+from harness.tasks import (
+    corners_task,
+    edges_task,
+    holes_task,
+    recognition_task,
+    salience_task,
+)
 from scenes.cache import FrameCache
-from scenes.families import family_specs
 from scenes.frame import atomic_write_text
 
 _PACKAGES = ("numpy", "scipy", "opencv-python-headless", "scikit-image", "pandas", "trimesh",
@@ -35,7 +40,7 @@ _PACKAGES = ("numpy", "scipy", "opencv-python-headless", "scikit-image", "pandas
 
 #: The task function of each experiment kind.
 TASKS = {"recognition": recognition_task, "edges": edges_task, "corners": corners_task,
-         "salience": salience_task}
+         "salience": salience_task, "holes": holes_task}
 
 
 def _git_revision() -> str:
@@ -74,7 +79,7 @@ def run_experiment(experiment: str, *, seed: int | None = None, out: str | Path 
     tasks_dir = run_dir / "tasks"
     tasks_dir.mkdir(parents=True, exist_ok=True)
     cache = FrameCache(cache_root) if cache_root is not None else FrameCache()
-    specs = family_specs(exp.family, exp.count, exp.seed)
+    specs = exp.scene_specs()
     overrides = {"seed": exp.seed}
     config_hash = exp.config_hash
 

@@ -209,3 +209,74 @@ def salience_task(job: tuple[str, dict, dict, str]) -> dict:
                          "object": bool(frac[k] >= 0.5), "pixels": int(chains.sizes[k]),
                          **{name: float(v[k]) for name, v in sal.items()}})
     return {"rows": rows}
+
+
+def holes_task(job: tuple[str, dict, dict, str]) -> dict:
+    """One frame of the hole-filling stress test: for every hole model, fraction and fill
+    method, holes punched into the ground-truth range, filled, and the damage measured:
+    range error and scale-map error on the holes, edge F (frames with albedo edges) and
+    recognition errors (frames with ordnance)."""
+    import numpy as np
+
+    from harness.edge_eval import precision_recall
+    from harness.pipeline import scale_constant
+    from harness.scoring import score_frame
+    from rangescale import detect_edges, fill_holes, scale_from_range
+    from rangescale.holes import make_holes
+    from rangescale.ordnance import find_ordnance
+
+    exp, spec, frame = _load(job)
+    cfg = exp.pipeline
+    met = exp.metrics
+    truth = frame.range.astype(np.float64)
+    hit = np.isfinite(truth)
+    truth_filled = fill_holes(truth, hit)
+    K = scale_constant(frame, cfg)
+    sigma_true = scale_from_range(truth_filled, K, bank=cfg.bank).sigma
+    has_edges = bool(frame.edges_albedo.any())
+    has_targets = any(r["kind"] == "ordnance" for r in frame.records)
+    fx = frame.rig["fx"]
+    matcher_valid = None
+    points = [(m, f) for m in met.get("hole_models", ["dropout"])
+              for f in met.get("fractions", [0.0, 0.2])]
+    if met.get("matcher", True):
+        from rangescale import stereo_match
+
+        disp = stereo_match(frame.left, frame.right, cfg.max_disparity)
+        matcher_valid = disp.valid
+        points.append(("matcher", float(1 - disp.valid[hit].mean())))
+    rows = []
+    for model, fraction in points:
+        if model == "matcher":
+            valid = matcher_valid & hit
+        else:
+            valid = make_holes(truth.shape, model, fraction, seed=spec.seed, image=frame.left,
+                               range_m=truth) & hit
+        holes = hit & ~valid
+        for fill in met.get("fills", ["nearest"]):
+            if fill == "none":
+                r = np.where(valid, truth, np.nan)
+            else:
+                r = fill_holes(truth, valid, method=fill)
+            sm = scale_from_range(r, K, bank=cfg.bank)
+            row = {"experiment": exp.name, "scene": spec.name, "scene_hash": spec.content_hash(),
+                   "model": model, "fraction": round(float(fraction), 4),
+                   "measured_fraction": float(holes.sum() / max(hit.sum(), 1)), "fill": fill}
+            if holes.any() and fill != "none":
+                row["range_rel_error"] = float(np.median(np.abs(r[holes] - truth[holes])
+                                                         / truth[holes]))
+            row["scale_log2_error"] = float(np.mean(np.abs(
+                np.log2(sm.sigma[hit]) - np.log2(sigma_true[hit]))))
+            res = detect_edges(frame.left, sm.sigma, bank=cfg.bank,
+                               high_quantile=cfg.high_quantile, low_ratio=cfg.low_ratio)
+            if has_edges:
+                row["edge_f"] = precision_recall(res.edges, frame.edges,
+                                                 float(met.get("tolerance_px", 2.0)))["f"]
+            if has_targets and fill != "none":
+                cand = find_ordnance(res.edges, res.orientation, r, fx,
+                                     magnitude=res.magnitude, cues=cfg.cues)
+                s = score_frame(cand, frame.instance, frame.records, fx)
+                row["false_negatives"] = s.false_negatives
+                row["false_positives"] = s.false_positives
+            rows.append(row)
+    return {"rows": rows}

@@ -80,3 +80,22 @@ def test_average_precision_hand_computed():
     assert average_precision([3, 2, 1], [True, False, True]) == pytest.approx((1 + 2 / 3) / 2)
     assert average_precision([1, 2, 3], [True, False, False]) == pytest.approx(1 / 3)
     assert np.isnan(average_precision([1, 2], [False, False]))
+
+
+def test_holes_ci_runs_reuses_frames_and_reports(tmp_path):
+    import scenes.render as render_mod
+
+    cache = tmp_path / "cache"
+    run = run_experiment("holes-ci", out=tmp_path / "a", workers=1, cache_root=cache,
+                         quiet=True)
+    before = render_mod.RENDER_COUNT
+    run_experiment("holes-ci", out=tmp_path / "b", workers=1, cache_root=cache, quiet=True)
+    assert render_mod.RENDER_COUNT == before  # the second sweep renders nothing
+    results = pd.read_csv(run / "results.csv")
+    assert set(results["model"]) == {"dropout", "blobs", "texture", "occlusion", "margin",
+                                     "matcher"}
+    assert set(results["fill"]) == {"nearest", "inpaint", "diffusion", "none"}
+    zero = results[(results["fraction"] == 0) & (results["model"] != "matcher")]
+    assert (zero["scale_log2_error"] < 1e-6).all()
+    text = report_run(run).read_text()
+    assert "starts to hurt" in text
