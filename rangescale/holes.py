@@ -145,13 +145,13 @@ def make_holes(shape: tuple[int, int], model: str, fraction: float, *,
         raise ValueError(f"`fraction` must be in [0, 1], got {fraction!r}")
     h, w = shape
     n = h * w
-    k = int(round(fraction * n))
+    k = round(fraction * n)
     valid = np.ones(shape, bool)
     if k == 0:
         return valid
     rng = np.random.default_rng(seed)
     if model == "margin":
-        cols = int(round(fraction * w))
+        cols = round(fraction * w)
         valid[:, :cols] = False
         return valid
     if model == "blobs":
