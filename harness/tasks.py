@@ -40,9 +40,11 @@ def recognition_task(job: tuple[str, dict, dict, str]) -> dict:
     cands, times, facts = run_methods(frame, list(exp.methods), exp.pipeline)
     fx = frame.rig["fx"]
     target = [r for r in frame.records if r["kind"] == "ordnance"]
+    scores = {m.name: score_frame(cands[m.name], frame.instance, frame.records, fx)
+              for m in exp.methods}
     rows = []
     for m in exp.methods:
-        s = score_frame(cands[m.name], frame.instance, frame.records, fx)
+        s = scores[m.name]
         rows.append({
             "experiment": exp.name, "scene": spec.name or spec.content_hash(),
             "scene_hash": spec.content_hash(), "frame_seed": spec.seed, "method": m.name,
@@ -58,8 +60,7 @@ def recognition_task(job: tuple[str, dict, dict, str]) -> dict:
         })
     return {"rows": rows,
             "candidates": {m: c.to_records() for m, c in cands.items()},
-            "correct": {m.name: score_frame(cands[m.name], frame.instance, frame.records,
-                                            fx).correct.tolist() for m in exp.methods}}
+            "correct": {m: s.correct.tolist() for m, s in scores.items()}}
 
 
 def _load(job):

@@ -26,11 +26,12 @@ def curves(results: pd.DataFrame, metric: str) -> bytes:
     models = [m for m in dict.fromkeys(results["model"]) if m != "matcher"]
     fig, axes = plt.subplots(1, len(models), figsize=(3.0 * len(models), 2.8), sharey=True,
                              squeeze=False)
-    agg = "sum" if metric in ("false_negatives", "false_positives") else "mean"
+    count = metric in ("false_negatives", "false_positives")
     for ax, model in zip(axes[0], models, strict=True):
         sub = results[results["model"] == model]
         for fill, g in sub.groupby("fill", sort=False):
-            line = g.groupby("fraction")[metric].agg(agg)
+            grouped = g.groupby("fraction")[metric]
+            line = grouped.sum(min_count=1) if count else grouped.mean()
             if line.notna().any():
                 ax.plot(line.index, line.values, marker="o", ms=3, label=fill)
         ax.set_title(model, fontsize=9)
@@ -50,8 +51,8 @@ def tolerance_table(results: pd.DataFrame) -> pd.DataFrame:
         for metric, worse, label in (("edge_f", lambda a, b: a <= b - 0.05, "F -0.05 at"),
                                      ("false_negatives", lambda a, b: a >= b + 1,
                                       "FN +1 at")):
-            agg = g.groupby("fraction")[metric].agg("sum" if metric != "edge_f" else "mean")
-            agg = agg.dropna()
+            grouped = g.groupby("fraction")[metric]
+            agg = (grouped.mean() if metric == "edge_f" else grouped.sum(min_count=1)).dropna()
             if agg.empty or 0.0 not in agg.index:
                 row[label] = "-"
                 continue
