@@ -187,11 +187,10 @@ def merge_collinear(seg: Segments, *, angle_tolerance_deg: float = 10.0,
     hits = tree.query_ball_point(ends, reach)
     a = np.repeat(np.arange(len(ends)), [len(h) for h in hits])
     b = np.concatenate([np.asarray(h, dtype=np.intp) for h in hits]) if len(a) else a
-    pairs = np.stack([a // 2, b // 2], 1)
-    pairs = pairs[pairs[:, 0] < pairs[:, 1]]
-    pairs = np.unique(pairs, axis=0) if len(pairs) else pairs
-    if len(pairs):
-        i, j = pairs[:, 0], pairs[:, 1]
+    sa, sb = a // 2, b // 2
+    key = np.unique((sa * n + sb)[sa < sb])  # 1-D keys: far faster than unique rows
+    if key.size:
+        i, j = key // n, key % n
         tol = np.radians(angle_tolerance_deg)
         dn = np.abs(np.angle(np.exp(1j * (seg.normal_angle[i] - seg.normal_angle[j]))))
         d = seg.centre[j] - seg.centre[i]
