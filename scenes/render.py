@@ -197,9 +197,10 @@ def _scatter_rocks(spec: SceneSpec, rig: VehicleRig) -> list[ObjectSpec]:
         for _attempt in range(20):
             r = float(rng.uniform(3.0, 30.0))
             b = float(rng.uniform(-0.9, 0.9) * half_fov)
-            uv = _ground_pixel(rig, r, b)
-            if uv is not None:
+            if _ground_pixel(rig, r, b) is not None:
                 break
+        else:
+            continue  # no place in view for this rock (a very narrow rig): leave it out
         rocks.append(ObjectSpec(kind, size, size * float(rng.uniform(0.4, 0.8)), r, b,
                                 float(rng.uniform(0, 180))))
     return rocks
