@@ -103,10 +103,7 @@ def photograph_panel(methods=(1.0, 2.0, 4.0, "variable"), K: float = 13.8) -> di
         h, w = grey.shape
         rig = build_rig(RigSpec(width=w, height_px=h, fx=700.0 * h / 500.0))
         cam = rig.camera
-        u = (np.arange(w) - cam.cx) / cam.fx
-        v = (np.arange(h) - cam.cy) / cam.fy
-        rays = np.stack(np.broadcast_arrays(u[None, :], v[:, None], np.ones((h, w))), -1)
-        dz = (rays @ rig.left_pose[:3, :3].T)[..., 2]
+        dz = (cam.rays() @ rig.left_pose[:3, :3].T)[..., 2]
         depth = np.where(dz < 0, -rig.left_pose[2, 3] / np.minimum(dz, -1e-9), np.nan)
         range_m = depth * cam.ray_norm()
         row = [grey]

@@ -19,6 +19,17 @@ def render_frame(job: tuple[dict, str]) -> str:
     return str(cache.path(spec))
 
 
+def _load(job: tuple[str, dict, dict, str]):
+    """(experiment, spec, frame) of a task: the experiment with its seed override, and
+    the frame from the cache (rendered on a miss)."""
+    from harness.config import load_experiment
+
+    experiment_ref, overrides, spec_dict, root = job
+    exp = load_experiment(experiment_ref, **overrides)
+    spec = SceneSpec.from_dict(spec_dict)
+    return exp, spec, FrameCache(root).get(spec)
+
+
 def recognition_task(job: tuple[str, dict, dict, str]) -> dict:
     """One frame of a recognition experiment: every method's candidates and scores.
 
@@ -27,15 +38,11 @@ def recognition_task(job: tuple[str, dict, dict, str]) -> dict:
     """
     import time
 
-    from harness.config import load_experiment
     from harness.pipeline import run_methods
     from harness.scoring import score_frame
 
-    experiment_ref, overrides, spec_dict, root = job
-    exp = load_experiment(experiment_ref, **overrides)
-    spec = SceneSpec.from_dict(spec_dict)
     t0 = time.perf_counter()
-    frame = FrameCache(root).get(spec)
+    exp, spec, frame = _load(job)
     t_frame = time.perf_counter() - t0
     cands, times, facts = run_methods(frame, list(exp.methods), exp.pipeline)
     fx = frame.rig["fx"]
@@ -63,21 +70,12 @@ def recognition_task(job: tuple[str, dict, dict, str]) -> dict:
             "correct": {m: s.correct.tolist() for m, s in scores.items()}}
 
 
-def _load(job):
-    from harness.config import load_experiment
-
-    experiment_ref, overrides, spec_dict, root = job
-    exp = load_experiment(experiment_ref, **overrides)
-    spec = SceneSpec.from_dict(spec_dict)
-    return exp, spec, FrameCache(root).get(spec)
-
-
 def edges_task(job: tuple[str, dict, dict, str]) -> dict:
     """One frame of an edge experiment: each method's edge map against the exact ground
     truth edges (one-to-one matching), per range band, and over a threshold sweep."""
     import numpy as np
 
-    from harness.edge_eval import edge_counts, image_counts, match_edges, pratt_fom
+    from harness.edge_eval import Counts, image_counts, match_edges, pratt_fom
     from harness.pipeline import frame_range, method_edges
     from rangescale.baselines import baseline_response
     from rangescale.edges import nonmax_suppression
@@ -102,8 +100,8 @@ def edges_task(job: tuple[str, dict, dict, str]) -> dict:
         on = soft > 0
         scale = float(np.quantile(soft[on], 0.98)) if on.any() else 1.0
         soft = np.clip(soft / scale, 0, 1)
-        c = edge_counts(edges, gt, tol)
         mp, mg = match_edges(edges, gt, tol)
+        c = Counts(int(mg.sum()), int(gt.sum()), int(mp.sum()), int(edges.sum()))
         per_band = []
         for lo, hi in itertools.pairwise(bands):
             sel = (r_gt >= lo) & (r_gt < hi)
@@ -159,11 +157,7 @@ def ground_area_per_pixel(frame):
     import numpy as np
 
     rig = frame.rig
-    h, w = frame.depth.shape
-    u = (np.arange(w) - rig["cx"]) / rig["fx"]
-    v = (np.arange(h) - rig["cy"]) / rig["fy"]
-    rays = np.stack(np.broadcast_arrays(u[None, :], v[:, None], np.ones((h, w))), -1)
-    world = rays @ np.asarray(rig["left_pose"])[:3, :3].T
+    world = frame.stereo_rig.camera.rays() @ np.asarray(rig["left_pose"])[:3, :3].T
     norm = np.linalg.norm(world, axis=-1)
     cos_inc = np.abs(world[..., 2]) / norm
     cos_axis = 1.0 / norm  # the camera-frame ray has z = 1

@@ -58,6 +58,14 @@ class PinholeCamera:
         """The 3x3 intrinsic matrix."""
         return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
 
+    def rays(self) -> NDArray[np.float64]:
+        """Per-pixel ray directions ``((u - cx) / fx, (v - cy) / fy, 1)`` in the camera
+        frame, shape ``(height, width, 3)``: a point at depth ``Z`` is ``Z * rays``."""
+        u = (np.arange(self.width) - self.cx) / self.fx
+        v = (np.arange(self.height) - self.cy) / self.fy
+        return np.stack(np.broadcast_arrays(u[None, :], v[:, None],
+                                            np.ones((self.height, self.width))), -1)
+
     def ray_norm(self) -> NDArray[np.float64]:
         """Per-pixel factor ``R / Z``, shape ``(height, width)``."""
         u = (np.arange(self.width) - self.cx) / self.fx

@@ -55,9 +55,7 @@ class Frame:
 
     @property
     def stereo_rig(self) -> StereoRig:
-        r = self.rig
-        cam = PinholeCamera(r["fx"], r["fy"], r["cx"], r["cy"], r["width"], r["height"])
-        return StereoRig(cam, r["baseline"])
+        return StereoRig(_camera(self.rig), self.rig["baseline"])
 
     @property
     def edges(self) -> NDArray[np.bool_]:
@@ -116,11 +114,16 @@ def _savez(fh, arrays: dict[str, NDArray]) -> None:
                                           allow_pickle=False)
 
 
+def _camera(rig: dict) -> PinholeCamera:
+    """The left camera of a frame's ``rig`` record."""
+    return PinholeCamera(rig["fx"], rig["fy"], rig["cx"], rig["cy"], rig["width"],
+                         rig["height"])
+
+
 def with_derived(arrays: dict[str, NDArray], rig: dict) -> dict[str, NDArray]:
     """Add ``range`` and ``disparity`` computed from ``depth`` and the rig."""
     depth = arrays["depth"].astype(np.float64)
-    cam = PinholeCamera(rig["fx"], rig["fy"], rig["cx"], rig["cy"], rig["width"],
-                        rig["height"])
+    cam = _camera(rig)
     out = dict(arrays)
     out["range"] = (depth * cam.ray_norm()).astype(np.float32)
     with np.errstate(divide="ignore", invalid="ignore"):
