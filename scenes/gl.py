@@ -30,7 +30,9 @@ def load_pyrender() -> ModuleType:
     """
     os.environ.setdefault("PYOPENGL_PLATFORM", DEFAULT_PLATFORM)
     if not hasattr(np, "infty"):
-        np.inf = np.inf  # pyrender 0.1.45 uses the alias numpy 2 removed
+        # pyrender 0.1.45 uses the alias numpy 2 removed. setattr with a string name, so
+        # that no linter (NPY201) rewrites it into a no-op.
+        setattr(np, "infty", np.inf)  # noqa: B010
     import pyrender
 
     return pyrender

@@ -70,7 +70,7 @@ def _draw_gravel(variant: int, size: int) -> NDArray:
         poly = np.array(pts)
         shade = int(rng.uniform(60, 95))
         for dx, dy in ((0, 0), (size, 0), (-size, 0), (0, size), (0, -size)):
-            cv2.polylines(img, [np.round((*poly, dx, dy)).astype(np.int32)], False,
+            cv2.polylines(img, [np.round(poly + (dx, dy)).astype(np.int32)], False,
                           (shade, shade - 5, shade - 12), 1, cv2.LINE_AA)
     # Pebbles: radii 0.8-4 cm diameter -> 0.8-4 texels radius, more small than large.
     area = size * size
