@@ -22,6 +22,9 @@ def as_image(image: ArrayLike, name: str = "image") -> NDArray[np.float32]:
     empty array, or non-finite values.
     """
     a = np.asarray(image)
+    if a.dtype.kind == "c":
+        raise TypeError(f"`{name}` is complex ({a.dtype}); pass the real part or the "
+                        "magnitude explicitly")
     if a.dtype.kind not in "buif":
         raise TypeError(f"`{name}` has unsupported dtype {a.dtype}; use an integer, bool "
                         "or float image")
@@ -89,3 +92,33 @@ def check_choice(value: str, choices, name: str) -> str:
     if value not in choices:
         raise ValueError(f"Unknown `{name}` {value!r}; choose one of {sorted(choices)}")
     return value
+
+
+def positive(value, name: str, *, integer: bool = False, allow_zero: bool = False,
+             maximum: float | None = None) -> float | int:
+    """Return ``value`` as a finite positive float (or int), or raise.
+
+    ``TypeError`` when it is not a real number (strings, ``None``, complex, arrays, and
+    for ``integer=True`` also non-integral floats); ``ValueError`` when it is NaN,
+    infinite, not positive (or negative, with ``allow_zero``) or above ``maximum``. Every
+    message names the argument and the value.
+    """
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        raise TypeError(f"`{name}` must be a real number, got {value!r} "
+                        f"({type(value).__name__})")
+    if integer:
+        if isinstance(value, float | np.floating) and not float(value).is_integer():
+            raise TypeError(f"`{name}` must be an integer, got {value!r}")
+        if isinstance(value, float | np.floating) and not np.isfinite(value):
+            raise ValueError(f"`{name}` must be finite, got {value!r}")
+        out: float | int = int(value)
+    else:
+        out = float(value)
+        if not np.isfinite(out):
+            raise ValueError(f"`{name}` must be finite, got {value!r}")
+    if out < 0 or (out == 0 and not allow_zero):
+        bound = "non-negative" if allow_zero else "positive"
+        raise ValueError(f"`{name}` must be {bound}, got {value!r}")
+    if maximum is not None and out > maximum:
+        raise ValueError(f"`{name}` must be at most {maximum}, got {value!r}")
+    return out
