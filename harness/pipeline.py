@@ -34,19 +34,24 @@ class Method:
     ``sigma`` is a number (constant scale), ``"variable"`` (``K / R`` from the range),
     ``"lindeberg"`` (scale selection from the image); or ``union`` names the methods whose
     candidates are pooled (the paper's "all"); or ``baseline`` names a classical operator
-    of :func:`rangescale.baseline_edges` (edge experiments only).
+    of :func:`rangescale.baseline_edges` (edge experiments only); or ``detector`` is a
+    plug-in ``"module:callable"`` called with the keyword arguments ``params`` (a sorted
+    tuple of (key, value) pairs, so that the method stays hashable).
     """
 
     name: str
     sigma: float | str | None = None
     union: tuple[str, ...] = ()
     baseline: str = ""
+    detector: str = ""
+    params: tuple[tuple[str, object], ...] = ()
 
     def __post_init__(self) -> None:
-        kinds = (self.sigma is not None) + bool(self.union) + bool(self.baseline)
+        kinds = ((self.sigma is not None) + bool(self.union) + bool(self.baseline)
+                 + bool(self.detector))
         if kinds != 1:
-            raise ValueError(f"method {self.name!r}: give exactly one of `sigma`, `union` "
-                             "or `baseline`")
+            raise ValueError(f"method {self.name!r}: give exactly one of `sigma`, `union`, "
+                             "`baseline` or `detector`")
         if isinstance(self.sigma, str) and self.sigma not in ("variable", "lindeberg"):
             raise ValueError(f"method {self.name!r}: unknown sigma {self.sigma!r}; use a "
                              "number, 'variable' or 'lindeberg'")
