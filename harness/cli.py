@@ -26,13 +26,17 @@ def _cmd_render(args: argparse.Namespace) -> int:
     from harness.executor import run_tasks
     from harness.tasks import render_frame
     from reports.sheets import contact_sheet
-    from scenes.cache import FrameCache
+    from scenes import frame_cache
     from scenes.families import family_specs
     from scenes.frame import load_frame
 
     specs = family_specs(args.family, args.count, args.seed)
-    cache = FrameCache(args.cache) if args.cache else FrameCache()
+    cache = frame_cache(args.cache)
+    if args.out is not None and not args.out.strip():
+        raise ValueError("`--out` must name a folder, got an empty string")
     out = Path(args.out or f"runs/render-{args.family}-s{args.seed}")
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"`--out` {str(out)!r} is an existing file, not a folder")
     out.mkdir(parents=True, exist_ok=True)
     jobs = [(s.to_dict(), str(cache.root)) for s in specs]
     failed = 0
@@ -41,7 +45,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
                                   quiet=args.quiet):
         if err:
             failed += 1
-            print(f"harness render: frame {i} failed: {err}", file=sys.stderr)
+            print(f"harness render: frame {i} failed: {err.line()}", file=sys.stderr)
         else:
             paths[i] = path
     rows = []
@@ -52,7 +56,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
         frame = load_frame(paths[i])
         rows.append({"left": frame.left, "depth": frame.depth, "edges": frame.edges,
                      "label": specs[i].name or name})
-    from scenes.frame import atomic_write_bytes
+    from scenes.store import atomic_write_bytes
 
     _, png = cv2.imencode(".png", contact_sheet(rows))
     atomic_write_bytes(out / "contact_sheet.png", png.tobytes())
@@ -61,15 +65,17 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from harness.runner import run_experiment
+    from harness.config import parse_seeds
+    from harness.runner import RunFailed, RunInterrupted, exit_code, run_experiment
 
+    seeds = parse_seeds(args.seeds) if args.seeds is not None else None
     try:
-        run_dir = run_experiment(args.experiment, seed=args.seed, out=args.out,
+        run_dir = run_experiment(args.experiment, seed=args.seed, seeds=seeds, out=args.out,
                                  workers=args.workers, dask=args.dask, cache_root=args.cache,
-                                 quiet=args.quiet)
-    except RuntimeError as exc:
+                                 quiet=args.quiet, force=args.force)
+    except (RunFailed, RunInterrupted) as exc:
         print(f"harness run: {exc}", file=sys.stderr)
-        return 1
+        return exit_code(exc)
     print(f"results: {run_dir / 'results.csv'}")
     return 0
 
@@ -77,9 +83,30 @@ def _cmd_run(args: argparse.Namespace) -> int:
 def _cmd_report(args: argparse.Namespace) -> int:
     from harness.reporting import report_run
 
-    path = report_run(args.run_dir, cache_root=args.cache)
+    path = report_run(args.run_dir)
     print(f"report: {path}")
     return 0
+
+
+def _cmd_cache(args: argparse.Namespace) -> int:
+    from scenes import frame_cache
+
+    cache = frame_cache(args.cache)
+    if args.action == "info":
+        for k, v in cache.info().items():
+            print(f"{k:<20}{v}")
+        return 0
+    if args.action == "clear":
+        print(f"removed {cache.clear()} entries from {cache.root}")
+        return 0
+    statuses = cache.verify(remove=args.remove)
+    bad = [s for s in statuses if not s.ok]
+    for s in statuses:
+        if not s.ok or s.reason:
+            print(f"{s.key}  {'bad' if not s.ok else 'ok'}  {s.reason}")
+    action = " (removed)" if args.remove and bad else ""
+    print(f"{len(statuses)} frames, {len(bad)} unsound{action}")
+    return 1 if bad and not args.remove else 0
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
@@ -90,7 +117,7 @@ def _cmd_check(args: argparse.Namespace) -> int:
     if args.write:
         tol = json.loads(args.tolerance)
         baseline = make_baseline(args.run_dir, tol)
-        from scenes.frame import atomic_write_text
+        from scenes.store import atomic_write_text
 
         atomic_write_text(args.baseline, json.dumps(baseline, indent=1, sort_keys=True) + "\n")
         print(f"baseline written: {args.baseline}")
@@ -105,6 +132,8 @@ def build_parser() -> argparse.ArgumentParser:
         prog="harness",
         description="Range-guided adaptive-scale detection: render, run, report, check.",
     )
+    parser.add_argument("--debug", action="store_true",
+                        help="show the traceback of an error instead of one line")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     p = sub.add_parser("doctor", help="check that off-screen rendering works here")
     p.set_defaults(func=_cmd_doctor)
@@ -121,7 +150,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("run", help="run an experiment (table1, table1-ci, ... or a .toml)")
     p.add_argument("experiment")
-    p.add_argument("--seed", type=int, default=None, help="scene seed (default: the file's)")
+    seed = p.add_mutually_exclusive_group()
+    seed.add_argument("--seed", type=int, default=None, help="scene seed (default: the file's)")
+    seed.add_argument("--seeds", default=None, metavar="LIST",
+                      help="several scene seeds into one run folder: 0-9, 0,3,5 or 0-4,10")
+    p.add_argument("--force", action="store_true",
+                   help="replace a run folder that holds another config's run")
     p.add_argument("--workers", type=int, default=None, help="local worker processes")
     p.add_argument("--dask", default=None, metavar="ADDRESS", help="Dask scheduler address")
     p.add_argument("--out", default=None, help="run folder (default runs/NAME-sSEED)")
@@ -129,10 +163,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_run)
 
-    p = sub.add_parser("report", help="tables, figures and report.md of a run")
+    p = sub.add_parser("report", help="tables, figures and report.md of a run (reads only "
+                                      "the run folder)")
     p.add_argument("run_dir")
-    p.add_argument("--cache", default=None, help="frame cache folder (for the figures)")
     p.set_defaults(func=_cmd_report)
+
+    p = sub.add_parser("cache", help="the frame cache: info, verify (read every entry), clear")
+    p.add_argument("action", choices=("info", "verify", "clear"))
+    p.add_argument("--cache", default=None, help="frame cache folder")
+    p.add_argument("--remove", action="store_true", help="with verify: delete bad entries")
+    p.set_defaults(func=_cmd_cache)
 
     p = sub.add_parser("check", help="compare a run with a baseline; exit 1 on regression")
     p.add_argument("run_dir")
@@ -145,14 +185,21 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``harness`` console script; returns the exit code."""
+    """Entry point of the ``harness`` console script; returns the exit code.
+
+    User errors are one line on stderr and exit 2 (``--debug`` shows the traceback).
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         return int(args.func(args))
-    except (ValueError, TypeError, FileNotFoundError, KeyError) as exc:
+    except (ValueError, TypeError, FileNotFoundError, KeyError, LookupError,
+            IsADirectoryError, NotADirectoryError, PermissionError) as exc:
+        if args.debug:
+            raise
         message = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
-        print(f"harness {args.command}: error: {message}", file=sys.stderr)
+        text = str(message).splitlines()[0] if str(message) else type(exc).__name__
+        print(f"harness {args.command}: error: {text}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"harness {args.command}: interrupted; finished work is kept", file=sys.stderr)

@@ -78,6 +78,20 @@ class Experiment:
     metrics: dict
     raw: dict
 
+    @property
+    def evaluation(self):  # interim: until [evaluation] is its own table
+        from types import SimpleNamespace
+
+        m = self.metrics
+        bands = {"edges": [2, 5, 10, 20, 40], "corners": [3, 6, 10, 15, 22, 32]}
+        return SimpleNamespace(
+            range_bands=list(m.get("range_bands", bands.get(self.kind, [2, 5, 10, 20, 40]))),
+            tolerance_px=float(m.get("tolerance_px", 2.0)), thresholds=int(m.get("thresholds", 9)),
+            q_min=float(m.get("q_min", 0.5)), min_chain=int(m.get("min_chain", 8)),
+            hole_models=list(m.get("hole_models", ["dropout"])),
+            fractions=list(m.get("fractions", [0.0, 0.2])),
+            fills=list(m.get("fills", ["nearest"])), matcher_holes=bool(m.get("matcher", True)))
+
     def scene_specs(self) -> list:
         """The experiment's scene specs, family after family."""
         from scenes.families import family_specs
@@ -153,3 +167,16 @@ def load_experiment(name_or_path: str | Path, *, seed: int | None = None) -> Exp
         family=family, count=count,
         seed=int(scenes.get("seed", 0)), pipeline=pipeline, methods=tuple(methods),
         metrics=dict(_table(data, "metrics")), raw=data)
+
+
+def parse_seeds(text: str) -> tuple[int, ...]:  # interim, until the validated config lands
+    out: set[int] = set()
+    for part in str(text).split(","):
+        lo, sep, hi = part.strip().partition("-")
+        if not lo.isdigit() or (sep and not hi.isdigit()):
+            raise ValueError(f"`--seeds` must be like 0-9, 0,3,5 or 0-4,10, got {text!r}")
+        a, b = int(lo), int(hi) if sep else int(lo)
+        if b < a:
+            raise ValueError(f"`--seeds` range {part!r} runs backwards")
+        out.update(range(a, b + 1))
+    return tuple(sorted(out))

@@ -1,37 +1,85 @@
 """Where tasks run: in this process, in local worker processes, or on a Dask cluster.
 
 Tasks are plain top-level functions of picklable arguments. Results come back as they
-finish, each as ``(index, value, error)``; a failing task gives its error text and does
-not stop the others.
+finish, each as ``(index, value, error)``; a failing task gives a :class:`TaskError` and
+does not stop the others. When the consumer stops early (it closes the generator, or a
+signal interrupts it), the workers are stopped with it: no process outlives the run.
 """
 
 from __future__ import annotations
 
+import ctypes
 import multiprocessing
 import os
+import signal
 import traceback
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import asdict, dataclass
 from typing import Any
 
 from tqdm import tqdm
+
+#: Linux prctl option: the signal a process gets when its parent dies.
+_PR_SET_PDEATHSIG = 1
+
+
+@dataclass(frozen=True)
+class TaskError:
+    """Why a task failed: the exception's type and message and the last traceback lines."""
+
+    type: str
+    message: str
+    traceback: str = ""
+
+    def line(self) -> str:
+        return f"{self.type}: {self.message}".splitlines()[0]
+
+    def as_dict(self) -> dict:
+        return asdict(self)
 
 
 def default_workers() -> int:
     return max(1, os.cpu_count() or 1)
 
 
-def _guarded(fn: Callable, arg: Any) -> tuple[Any, str | None]:
+def _guarded(fn: Callable, arg: Any) -> tuple[Any, TaskError | None]:
     try:
         return fn(arg), None
     except Exception as exc:  # recorded per task, never lost
-        tb = traceback.format_exception_only(type(exc), exc)[-1].strip()
-        return None, tb
+        tail = "".join(traceback.format_exception(exc)[-6:]).rstrip()
+        return None, TaskError(type(exc).__name__, str(exc), tail)
+
+
+def _worker_init() -> None:
+    # Die with the parent, even when it is killed with SIGKILL and cannot clean up.
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
+    except (OSError, AttributeError):
+        pass
+    # Ctrl-C goes to the whole process group; the parent decides, workers don't crash.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _stop_pool(pool: ProcessPoolExecutor) -> None:
+    """Cancel what has not started and terminate the workers at once."""
+    # The executor has no public way to stop running work; its process table is the
+    # documented-by-use way to reach the workers.
+    processes = list(getattr(pool, "_processes", {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in processes:
+        if p.is_alive():
+            p.terminate()
+    for p in processes:
+        p.join(timeout=5)
+        if p.is_alive():
+            p.kill()
 
 
 def run_tasks(fn: Callable, args: Sequence[Any], *, workers: int | None = None,
               dask: str | None = None, desc: str = "tasks",
-              quiet: bool = False) -> Iterator[tuple[int, Any, str | None]]:
+              quiet: bool = False) -> Iterator[tuple[int, Any, TaskError | None]]:
     """Run ``fn(arg)`` for every ``arg``; yield ``(index, result, error)`` as tasks finish.
 
     Parameters
@@ -44,7 +92,9 @@ def run_tasks(fn: Callable, args: Sequence[Any], *, workers: int | None = None,
         Address of a Dask distributed scheduler (``tcp://host:8786``); tasks then run on
         its workers instead.
     """
-    workers = default_workers() if workers is None else int(workers)
+    if isinstance(workers, bool) or (workers is not None and not isinstance(workers, int)):
+        raise TypeError(f"`workers` must be an integer, got {workers!r}")
+    workers = default_workers() if workers is None else workers
     if workers < 1:
         raise ValueError(f"`workers` must be at least 1, got {workers}")
     bar = tqdm(total=len(args), desc=desc, disable=quiet or not args, leave=False)
@@ -57,18 +107,33 @@ def run_tasks(fn: Callable, args: Sequence[Any], *, workers: int | None = None,
                 bar.update()
                 yield i, value, err
         else:
-            ctx = multiprocessing.get_context("spawn")
-            with ProcessPoolExecutor(max_workers=min(workers, len(args)), mp_context=ctx) as pool:
-                futures = {pool.submit(_guarded, fn, a): i for i, a in enumerate(args)}
-                for fut in as_completed(futures):
-                    bar.update()
-                    try:
-                        value, err = fut.result()
-                    except Exception as exc:  # the worker itself died
-                        value, err = None, f"{type(exc).__name__}: {exc}"
-                    yield futures[fut], value, err
+            yield from _run_local(fn, args, min(workers, len(args)), bar)
     finally:
         bar.close()
+
+
+def _run_local(fn: Callable, args: Sequence[Any], workers: int, bar) -> Iterator:
+    ctx = multiprocessing.get_context("spawn")
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init)
+    finished = False
+    try:
+        futures = {pool.submit(_guarded, fn, a): i for i, a in enumerate(args)}
+        pending = set(futures)
+        while pending:
+            done, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in done:
+                bar.update()
+                try:
+                    value, err = fut.result()
+                except Exception as exc:  # the worker itself died
+                    value, err = None, TaskError(type(exc).__name__, str(exc))
+                yield futures[fut], value, err
+        finished = True
+    finally:
+        if finished:
+            pool.shutdown(wait=True)
+        else:  # the consumer stopped early, or a signal arrived
+            _stop_pool(pool)
 
 
 def _run_dask(fn: Callable, args: Sequence[Any], address: str, bar) -> Iterator:
@@ -77,13 +142,21 @@ def _run_dask(fn: Callable, args: Sequence[Any], address: str, bar) -> Iterator:
         from distributed import as_completed as dask_completed
     except ImportError as exc:
         raise ValueError("`--dask` needs the dask extra: pip install 'rangescale[dask]'") from exc
-    with Client(address, timeout="20s") as client:
+    try:
+        client = Client(address, timeout="20s")
+    except (OSError, TimeoutError) as exc:
+        raise ValueError(f"cannot reach the Dask scheduler at {address!r}: "
+                         f"{type(exc).__name__}: {exc}".splitlines()[0]) from None
+    with client:
         futures = [client.submit(_guarded, fn, a, pure=False) for a in args]
         index = {f.key: i for i, f in enumerate(futures)}
-        for fut in dask_completed(futures):
-            bar.update()
-            try:
-                value, err = fut.result()
-            except Exception as exc:
-                value, err = None, f"{type(exc).__name__}: {exc}"
-            yield index[fut.key], value, err
+        try:
+            for fut in dask_completed(futures):
+                bar.update()
+                try:
+                    value, err = fut.result()
+                except Exception as exc:
+                    value, err = None, TaskError(type(exc).__name__, str(exc))
+                yield index[fut.key], value, err
+        finally:
+            client.cancel([f for f in futures if not f.done()])

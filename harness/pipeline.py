@@ -2,29 +2,41 @@
 
 left/right -> stereo disparity -> range -> hole filling -> scale map -> edges ->
 candidates, for each method of an experiment. Ground-truth range is an ablation option
-(``range = "truth"``), never the default.
+(``range_source = "truth"``), never the default.
+
+Every method is a detector of the protocol in :mod:`rangescale.detectors`
+(``detect(image, range_m, *, fx, **params)``): the paper's methods are the registered
+built-ins (``sigma = 2.0`` is the ``constant`` detector, ``sigma = "variable"`` the
+``variable`` one, ...), and ``detector = "module:callable"`` brings a user's own.
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
 import time
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field, is_dataclass
 
 import numpy as np
 
+from harness import plugins
 from rangescale import (
+    FILL_METHODS,
     ScaleBank,
-    baseline_edges,
-    detect_edges,
-    fill_holes,
-    lindeberg_scale,
     range_from_disparity,
-    scale_from_range,
-    stereo_match,
     stereo_metrics,
 )
+from rangescale.detectors import check_output
 from rangescale.ordnance import Candidates, Cues, find_ordnance, merge_duplicates
+from scenes.fingerprint import fingerprint
 from scenes.frame import Frame
+from scenes.store import cached_array
+
+#: Sources whose code decides a frame's stereo range (for the range cache's key).
+RANGE_SOURCES = ("rangescale/stereo.py", "rangescale/holes.py", "rangescale/camera.py",
+                 "rangescale/_validate.py", "harness/pipeline.py", "harness/plugins.py")
+RANGE_LIBRARIES = ("numpy", "scipy", "opencv-python-headless", "scikit-image")
 
 
 @dataclass(frozen=True)
@@ -64,18 +76,20 @@ class PipelineConfig:
     """Everything the pipeline needs besides the frame.
 
     ``size_fraction``: the world scale of smoothing as a fraction of the sought
-    diameter, ``K = fx * size_fraction * D``.
+    diameter, ``K = fx * size_fraction * D``. ``fill`` and ``matcher`` are built-in
+    names or ``"module:callable"`` plug-ins.
     """
 
+    cues: Cues
     bank: ScaleBank = field(default_factory=ScaleBank)
     size_fraction: float = 0.25
     range_source: str = "stereo"
     fill: str = "nearest"
+    matcher: str = "rangescale"
     max_disparity: int = 128
     stereo_window: int = 7
     high_quantile: float = 0.7
     low_ratio: float = 0.4
-    cues: Cues = field(default_factory=Cues)
 
     def __post_init__(self) -> None:
         if self.range_source not in ("stereo", "truth"):
@@ -83,18 +97,116 @@ class PipelineConfig:
                              f"{self.range_source!r}")
 
 
-def frame_range(frame: Frame, cfg: PipelineConfig) -> tuple[np.ndarray, dict]:
-    """The range map the detector uses, holes filled, and stereo quality figures."""
-    rig = frame.stereo_rig
+class MethodError(RuntimeError):
+    """A method failed on a frame; the message is one line naming the method."""
+
+
+def method_call(m: Method, cfg: PipelineConfig) -> tuple[Callable, dict]:
+    """The detector a method runs and the keyword arguments it passes."""
+    common = {"bank": cfg.bank, "high_quantile": cfg.high_quantile, "low_ratio": cfg.low_ratio}
+    if m.detector:
+        return plugins.resolve(m.detector, "detector"), dict(m.params)
+    if m.baseline:
+        return plugins.resolve("classical"), {"operator": m.baseline}
+    if m.sigma == "variable":
+        return plugins.resolve("variable"), {**common, "diameter": cfg.cues.diameter,
+                                             "size_fraction": cfg.size_fraction}
+    if m.sigma == "lindeberg":
+        return plugins.resolve("lindeberg"), common
+    if m.union:
+        raise ValueError(f"method {m.name!r} pools other methods; it has no detector")
+    return plugins.resolve("constant"), {**common, "sigma": float(m.sigma)}
+
+
+def check_methods(methods: tuple[Method, ...], cfg: PipelineConfig) -> None:
+    """Resolve every plug-in of an experiment now, so that a typo fails before rendering."""
+    for m in methods:
+        if not m.union:
+            try:
+                method_call(m, cfg)
+            except ValueError as exc:
+                raise ValueError(f"method {m.name!r}: {exc}") from None
+    if cfg.fill not in FILL_METHODS:
+        plugins.resolve(cfg.fill, "fill")
+    plugins.resolve(cfg.matcher, "matcher")
+
+
+def plugin_sources(methods: tuple[Method, ...], cfg: PipelineConfig) -> str:
+    """Digest of the source of every plug-in an experiment uses ("" when none): plug-ins
+    live outside the fingerprinted packages, so their code must count on its own."""
+    texts = [plugins.source_of(method_call(m, cfg)[0]) for m in methods if m.detector]
+    for ref, kind in ((cfg.fill, "fill"), (cfg.matcher, "matcher")):
+        if ref not in FILL_METHODS and ref not in plugins.BUILTINS[kind]:
+            texts.append(plugins.source_of(plugins.resolve(ref, kind)))
+    if not texts:
+        return ""
+    return hashlib.sha256("\0".join(texts).encode()).hexdigest()[:16]
+
+
+def run_method(m: Method, cfg: PipelineConfig, image: np.ndarray, range_m: np.ndarray,
+               fx: float, *, need_gradients: bool):
+    """One method's output on one frame, checked against the protocol.
+
+    Raises :class:`MethodError` (one line naming the method) when the detector raises or
+    breaks the protocol.
+    """
+    fn, params = method_call(m, cfg)
+    try:
+        out = fn(image, range_m.astype(np.float32, copy=False), fx=fx, **params)
+        return check_output(out, image.shape, need_gradients=need_gradients,
+                            name=f"detector {m.detector or fn.__name__!r}")
+    except Exception as exc:
+        text = f"{type(exc).__name__}: {exc}".splitlines()[0]
+        raise MethodError(f"method {m.name!r} failed: {text}") from exc
+
+
+def _as_dict(metrics) -> dict:
+    return asdict(metrics) if is_dataclass(metrics) else dict(metrics)
+
+
+def _range_key(frame_key: str, cfg: PipelineConfig) -> str:
+    """What decides a frame's stereo range: the frame, the code and the parameters."""
+    plug = "".join(plugins.source_of(plugins.resolve(r, k))
+                   for r, k in ((cfg.matcher, "matcher"),)
+                   if r not in plugins.BUILTINS["matcher"])
+    params = {"matcher": cfg.matcher, "fill": cfg.fill, "max_disparity": cfg.max_disparity,
+              "window": cfg.stereo_window,
+              "plugin": hashlib.sha256(plug.encode()).hexdigest()[:12] if plug else ""}
+    return f"{frame_key}|{fingerprint(RANGE_SOURCES, RANGE_LIBRARIES)}|" + json.dumps(
+        params, sort_keys=True)
+
+
+def frame_range(frame: Frame, cfg: PipelineConfig, *, frame_key: str | None = None,
+                cache_root: str | None = None) -> tuple[np.ndarray, dict]:
+    """The range map the detector uses, holes filled, and stereo quality figures.
+
+    With ``frame_key`` (the frame's cache key) the matcher's output is memoised in the
+    store at ``cache_root``, keyed by the frame, the matcher's code and its parameters:
+    it does not depend on the method, so a warm run never recomputes it.
+    """
     if cfg.range_source == "truth":
         r = frame.range.astype(np.float64)
-        return fill_holes(r, np.isfinite(r), method=cfg.fill), {}
-    disp = stereo_match(frame.left, frame.right, cfg.max_disparity, window=cfg.stereo_window)
-    r = range_from_disparity(disp.values, rig)
-    filled = fill_holes(r, disp.valid & np.isfinite(r), method=cfg.fill)
-    quality = stereo_metrics(disp.values, frame.disparity, frame.valid, valid=disp.valid,
-                             rig=rig, filled_range=filled)
-    return filled, {f"stereo_{k}": v for k, v in quality.items()}
+        return plugins.fill(r, np.isfinite(r), cfg.fill), {}
+    rig = frame.stereo_rig
+
+    def build() -> np.ndarray:
+        match = plugins.resolve(cfg.matcher, "matcher")
+        disp = match(frame.left, frame.right, cfg.max_disparity, window=cfg.stereo_window)
+        values = np.where(disp.valid, disp.values, np.nan)
+        r = range_from_disparity(values, rig)
+        filled = plugins.fill(r, disp.valid & np.isfinite(r), cfg.fill)
+        return np.stack([values, filled]).astype(np.float32)
+
+    if frame_key is None:
+        stacked = build()
+    else:
+        stacked = cached_array("range", build, fingerprint=_range_key(frame_key, cfg),
+                               root=cache_root)
+    values, filled = stacked[0], stacked[1].astype(np.float64)
+    valid = np.isfinite(values)
+    quality = stereo_metrics(values, frame.disparity, frame.valid, valid=valid, rig=rig,
+                             filled_range=filled)
+    return filled, {f"stereo_{k}": v for k, v in _as_dict(quality).items()}
 
 
 def scale_constant(frame: Frame, cfg: PipelineConfig) -> float:
@@ -102,43 +214,40 @@ def scale_constant(frame: Frame, cfg: PipelineConfig) -> float:
     return frame.rig["fx"] * cfg.size_fraction * cfg.cues.diameter
 
 
-def method_sigma(frame: Frame, m: Method, cfg: PipelineConfig, range_m: np.ndarray):
-    """The scale a method smooths with: a float or a per-pixel map."""
-    if m.sigma == "variable":
-        return scale_from_range(range_m, scale_constant(frame, cfg), bank=cfg.bank).sigma
-    if m.sigma == "lindeberg":
-        return lindeberg_scale(frame.left, bank=cfg.bank)
-    return float(m.sigma)
+def scale_facts(frame: Frame, cfg: PipelineConfig, range_m: np.ndarray) -> dict:
+    """How much of the frame the bank's clamp touches: all pixels, and object pixels."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        wanted = scale_constant(frame, cfg) / range_m
+    clamped = ~((wanted >= cfg.bank.sigma_min) & (wanted <= cfg.bank.sigma_max))
+    objects = np.isin(frame.instance, [r["id"] for r in frame.records
+                                       if r.get("kind") == "ordnance"])
+    return {"sigma_clamped_fraction": float(clamped.mean()),
+            "sigma_clamped_object_fraction":
+                float(clamped[objects].mean()) if objects.any() else float("nan")}
 
 
-def method_edges(frame: Frame, m: Method, cfg: PipelineConfig, range_m: np.ndarray):
-    """A method's edge result (:class:`rangescale.EdgeResult`) or, for a baseline, its
-    binary edge map."""
-    if m.baseline:
-        return baseline_edges(frame.left, m.baseline)
-    return detect_edges(frame.left, method_sigma(frame, m, cfg, range_m), bank=cfg.bank,
-                        high_quantile=cfg.high_quantile, low_ratio=cfg.low_ratio)
-
-
-def run_methods(frame: Frame, methods: list[Method], cfg: PipelineConfig,
-                ) -> tuple[dict[str, Candidates], dict[str, float], dict]:
-    """Candidates of every method on one frame, the time each took, and frame facts."""
-    t0 = time.perf_counter()
-    range_m, facts = frame_range(frame, cfg)
-    facts["time_range_s"] = time.perf_counter() - t0
+def recognise(frame: Frame, methods: tuple[Method, ...], cfg: PipelineConfig,
+              range_m: np.ndarray) -> tuple[dict[str, Candidates], dict[str, float],
+                                            dict[str, str]]:
+    """Candidates of every method on one frame, the time each took, and the methods that
+    failed (name -> one-line error); a failing method does not stop the others."""
     fx = frame.rig["fx"]
-    sm = scale_from_range(range_m, scale_constant(frame, cfg), bank=cfg.bank)
-    facts["sigma_clamped_fraction"] = (sm.n_below + sm.n_above) / sm.sigma.size
     out: dict[str, Candidates] = {}
     times: dict[str, float] = {}
+    errors: dict[str, str] = {}
     for m in methods:
         if m.union:
             continue
         if m.baseline:
-            raise ValueError(f"method {m.name!r}: baselines give no gradients to recognise "
-                             "ordnance from; use them in edge experiments")
+            errors[m.name] = (f"method {m.name!r}: baselines give no gradients to recognise "
+                              "ordnance from; use them in edge experiments")
+            continue
         t = time.perf_counter()
-        res = method_edges(frame, m, cfg, range_m)
+        try:
+            res = run_method(m, cfg, frame.left, range_m, fx, need_gradients=True)
+        except MethodError as exc:
+            errors[m.name] = str(exc)
+            continue
         out[m.name] = find_ordnance(res.edges, res.orientation, range_m, fx,
                                     magnitude=res.magnitude, cues=cfg.cues)
         times[m.name] = time.perf_counter() - t
@@ -146,9 +255,10 @@ def run_methods(frame: Frame, methods: list[Method], cfg: PipelineConfig,
         if m.union:
             missing = [n for n in m.union if n not in out]
             if missing:
-                raise ValueError(f"method {m.name!r} pools unknown methods {missing}")
+                errors[m.name] = f"method {m.name!r} pools methods without results {missing}"
+                continue
             t = time.perf_counter()
             out[m.name] = merge_duplicates(Candidates.concatenate([out[n] for n in m.union]),
                                            cfg.cues)
             times[m.name] = time.perf_counter() - t
-    return out, times, facts
+    return out, times, errors

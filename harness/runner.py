@@ -1,142 +1,395 @@
 """``harness run``: an experiment's tasks, cached per task, resumable, with a manifest.
 
-Layout of a run directory::
+Layout of a run folder::
 
-    RUN/manifest.json         config, seeds, git revision, versions, timings, failures
-    RUN/results.csv           the tidy table: one row per (scene, method)
-    RUN/tasks/<hash>.json     one finished task (its rows and candidates)
+    RUN/run.json              which experiment config owns the folder (written first)
+    RUN/manifest.json         config, seeds, code fingerprint, versions, timings, tasks
+    RUN/results.csv           the tidy table: one row per (frame, method)
+    RUN/outcomes.csv          recognition: one row per (frame, object, method)
+    RUN/false_positives.csv   recognition: one row per false positive
+    RUN/tasks/<hash>.json     one finished frame (its rows, outcomes, candidates, figures)
 
-A task's file is written atomically when it finishes, so a killed run loses only the
-tasks in flight and the next run with the same experiment skips what is done. Tasks whose
-file was made by a different configuration are recomputed.
+A run folder belongs to one experiment config: a run with another config refuses it
+(``force=True`` replaces it). A lock keeps two runs out of one folder at once. A task's
+file is written atomically when it finishes, so a killed run loses only the tasks in
+flight; the next run reuses a task file only when its schema is sound and its config hash
+and code fingerprint (:func:`scenes.fingerprint.code_fingerprint`) match, so results
+always come from today's code. The tables are rebuilt from the task files every time.
 """
 
 from __future__ import annotations
 
 import json
 import platform
-import subprocess
+import shutil
+import signal
 import time
-from importlib import metadata
+from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
+from filelock import FileLock, Timeout
 
-from harness.config import load_experiment
+from harness.config import Experiment, load_experiment
 from harness.executor import run_tasks
-from harness.tasks import (
-    corners_task,
-    edges_task,
-    holes_task,
-    recognition_task,
-    salience_task,
-)
-from scenes.cache import FrameCache
-from scenes.frame import atomic_write_text
+from harness.pipeline import check_methods, plugin_sources
+from harness.tasks import TASKS, TaskJob, panel_frames
+from scenes.fingerprint import code_fingerprint
+from scenes.spec import SceneSpec
+from scenes.store import atomic_write_bytes, atomic_write_text, cache_dir
 
-_PACKAGES = ("numpy", "scipy", "opencv-python-headless", "scikit-image", "pandas", "trimesh",
-             "pyrender", "PyOpenGL")
+#: Version of the task-file layout; files of another version are computed again.
+TASK_SCHEMA = 2
+#: Tables rebuilt from the task files: file name -> key in a task file.
+TABLES = {"results.csv": "rows", "outcomes.csv": "outcomes",
+          "false_positives.csv": "false_positives"}
+#: Columns of the per-item tables, for the header of an empty one.
+COLUMNS = {"outcomes.csv": ["seed", "experiment", "scene", "scene_hash", "frame_seed",
+                            "method", "object_id", "range_m", "yaw_deg", "los_angle_deg",
+                            "object_pixels", "hit", "candidate", "crop_box"],
+           "false_positives.csv": ["seed", "experiment", "scene", "scene_hash", "frame_seed",
+                                   "method", "candidate", "x", "y", "range_m"]}
+#: A run stops early when its first tasks all fail with one error (a broken install,
+#: not a bad frame): this many of them.
+FAIL_FAST = 3
 
 
-#: The task function of each experiment kind.
-TASKS = {"recognition": recognition_task, "edges": edges_task, "corners": corners_task,
-         "salience": salience_task, "holes": holes_task}
+class RunFailed(RuntimeError):
+    """Some tasks failed; everything else was written. The message says where and why."""
 
 
-def _git_revision() -> str:
-    try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
-                             cwd=Path(__file__).parent, timeout=10)
-        return out.stdout.strip() or "unknown"
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
+class RunInterrupted(KeyboardInterrupt):
+    """A signal stopped the run; finished tasks are kept. ``signum`` is the signal."""
+
+    def __init__(self, signum: int, message: str = ""):
+        super().__init__(message)
+        self.signum = signum
+
+
+@dataclass(frozen=True)
+class _Frame:
+    seed: int
+    spec: SceneSpec
+
+    @property
+    def key(self) -> str:
+        return self.spec.content_hash()
+
+
+def default_run_dir(name: str, seeds: Sequence[int]) -> Path:
+    """``runs/NAME-sSEED``, or ``runs/NAME-sFIRST-LAST`` for several seeds."""
+    label = str(seeds[0]) if len(seeds) == 1 else f"{seeds[0]}-{seeds[-1]}"
+    return Path("runs") / f"{name}-s{label}"
 
 
 def _versions() -> dict:
-    out = {"python": platform.python_version()}
-    for p in _PACKAGES:
+    return {"python": platform.python_version(), **code_fingerprint()["libraries"]}
+
+
+def _check_out(out: str | Path) -> Path:
+    if str(out).strip() == "":
+        raise ValueError("`--out` must name a folder, got an empty string")
+    path = Path(out)
+    if path.exists() and not path.is_dir():
+        raise ValueError(f"`--out` {str(out)!r} is an existing file, not a folder")
+    return path
+
+
+def task_problem(data: object, frame: _Frame, config_hash: str, digest: str) -> str | None:
+    """Why a task file cannot be reused (``None`` when it can)."""
+    if not isinstance(data, dict):
+        return "not a JSON object"
+    if data.get("schema") != TASK_SCHEMA:
+        return f"schema {data.get('schema')!r}, expected {TASK_SCHEMA}"
+    if data.get("config_hash") != config_hash:
+        return "made by another config"
+    if data.get("code") != digest:
+        return "made by other code or library versions"
+    if data.get("scene_hash") != frame.key or data.get("seed") != frame.seed:
+        return "made for another frame"
+    for key in TABLES.values():
+        rows = data.get(key)
+        if not isinstance(rows, list) or not all(isinstance(r, dict) for r in rows):
+            return f"`{key}` is not a list of records"
+    if not data["rows"]:
+        return "`rows` is empty"
+    if data.get("method_errors"):
+        return "some methods failed"
+    if any(r.get("scene_hash") != frame.key for r in data["rows"]):
+        return "rows of another frame"
+    return None
+
+
+def _read_task(path: Path, frame: _Frame, config_hash: str, digest: str) -> dict | None:
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    return data if task_problem(data, frame, config_hash, digest) is None else None
+
+
+def _claim(run_dir: Path, exp: Experiment, force: bool) -> None:
+    """Make ``run_dir`` this config's, refusing a folder that holds another config's run."""
+    owner = run_dir / "run.json"
+    if owner.exists():
         try:
-            out[p] = metadata.version(p)
-        except metadata.PackageNotFoundError:
-            out[p] = None
-    return out
+            held = json.loads(owner.read_text())
+        except ValueError:
+            held = {}
+        same = isinstance(held, dict) and held.get("config_hash") == exp.config_hash
+        if not same and not force:
+            what = held.get("experiment", "?") if isinstance(held, dict) else "?"
+            raise ValueError(f"{run_dir} holds a run of another config ({what}, config hash "
+                             f"{held.get('config_hash') if isinstance(held, dict) else '?'}, "
+                             f"this one is {exp.config_hash}); choose another --out or "
+                             "pass --force to replace it")
+        if not same:
+            _clear(run_dir)
+    elif run_dir.is_dir() and any(p.name != ".lock" for p in run_dir.iterdir()):
+        if not force:
+            raise ValueError(f"{run_dir} is not empty and is not a run folder; choose another "
+                             "--out or pass --force to replace its contents")
+        _clear(run_dir)
+    atomic_write_text(owner, json.dumps({"experiment": exp.name,
+                                         "config_hash": exp.config_hash}, indent=1))
 
 
-def default_run_dir(name: str, seed: int) -> Path:
-    return Path("runs") / f"{name}-s{seed}"
-
-
-def run_experiment(experiment: str, *, seed: int | None = None, out: str | Path | None = None,
-                   workers: int | None = None, dask: str | None = None,
-                   cache_root: str | Path | None = None, quiet: bool = False) -> Path:
-    """Run (or resume) an experiment; return the run directory.
-
-    Raises ``RuntimeError`` naming the failed tasks after writing everything else, when
-    any task failed.
-    """
-    exp = load_experiment(experiment, seed=seed)
-    run_dir = Path(out) if out is not None else default_run_dir(exp.name, exp.seed)
-    tasks_dir = run_dir / "tasks"
-    tasks_dir.mkdir(parents=True, exist_ok=True)
-    cache = FrameCache(cache_root) if cache_root is not None else FrameCache()
-    specs = exp.scene_specs()
-    overrides = {"seed": exp.seed}
-    config_hash = exp.config_hash
-
-    def task_path(spec) -> Path:
-        return tasks_dir / f"{spec.content_hash()}.json"
-
-    todo, done = [], 0
-    for spec in specs:
-        p = task_path(spec)
-        if p.exists():
-            try:
-                if json.loads(p.read_text()).get("config_hash") == config_hash:
-                    done += 1
-                    continue
-            except (OSError, ValueError):
-                pass
-        todo.append(spec)
-    t0 = time.perf_counter()
-    failures = []
-    jobs = [(experiment, overrides, s.to_dict(), str(cache.root)) for s in todo]
-    task = TASKS[exp.kind]
-    for i, result, err in run_tasks(task, jobs, workers=workers, dask=dask,
-                                    desc=exp.name, quiet=quiet):
-        spec = todo[i]
-        if err:
-            failures.append({"scene": spec.name, "scene_hash": spec.content_hash(),
-                             "error": err})
+def _clear(run_dir: Path) -> None:
+    for p in run_dir.iterdir():
+        if p.name == ".lock":
             continue
-        atomic_write_text(task_path(spec), json.dumps(
-            {"config_hash": config_hash, "scene": spec.name, **result}))
+        shutil.rmtree(p) if p.is_dir() else p.unlink()
+
+
+class _Signals:
+    """SIGTERM (and SIGINT) raise :class:`RunInterrupted` in the main thread while active."""
+
+    def __enter__(self):
+        self.old = {}
+        try:
+            for s in (signal.SIGTERM, signal.SIGINT):
+                self.old[s] = signal.signal(s, self._raise)
+        except ValueError:  # not the main thread: leave signals alone
+            pass
+        return self
+
+    @staticmethod
+    def _raise(signum, _frame):
+        raise RunInterrupted(signum)
+
+    def __exit__(self, *exc):
+        for s, h in self.old.items():
+            signal.signal(s, h)
+        return False
+
+
+def run_experiment(experiment: str | Path, *, seed: int | None = None,
+                   seeds: Sequence[int] | None = None, out: str | Path | None = None,
+                   workers: int | None = None, dask: str | None = None,
+                   cache_root: str | Path | None = None, quiet: bool = False,
+                   force: bool = False) -> Path:
+    """Run (or resume) an experiment on one seed or several; return the run folder.
+
+    Raises
+    ------
+    RunFailed
+        After writing everything else, when tasks failed (or the run stopped early
+        because its first tasks all failed alike).
+    RunInterrupted
+        On SIGINT or SIGTERM, after stopping the workers and writing what finished.
+    ValueError
+        For a bad experiment, a folder owned by another config, or a folder in use.
+    """
+    if seed is not None and seeds is not None:
+        raise ValueError("give `seed` or `seeds`, not both")
+    first = load_experiment(experiment, seed=seed)
+    seed_list = tuple(seeds) if seeds is not None else (first.seed,)
+    if not seed_list:
+        raise ValueError("`seeds` is empty")
+    exps = {s: first if s == first.seed else load_experiment(experiment, seed=s)
+            for s in seed_list}
+    exp = exps[seed_list[0]]
+    run_dir = _check_out(out) if out is not None else default_run_dir(exp.name, seed_list)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    lock = FileLock(str(run_dir / ".lock"))
+    try:
+        lock.acquire(timeout=0)
+    except Timeout:
+        raise ValueError(f"another `harness run` is using {run_dir}; wait for it or choose "
+                         "another --out") from None
+    try:
+        _claim(run_dir, exp, force)
+        return _run(exps, seed_list, run_dir, experiment, workers, dask, cache_root, quiet)
+    finally:
+        lock.release()
+
+
+def _run(exps: dict[int, Experiment], seed_list, run_dir: Path, source, workers, dask,
+         cache_root, quiet) -> Path:
+    exp = exps[seed_list[0]]
+    check_methods(exp.methods, exp.pipeline)
+    code = {**code_fingerprint(), "plugins": plugin_sources(exp.methods, exp.pipeline)}
+    # Plug-ins live outside the fingerprinted packages: their source counts too.
+    digest = code["digest"] + (f"+{code['plugins']}" if code["plugins"] else "")
+    root = str(Path(cache_root) if cache_root is not None else cache_dir())
+    frames = [_Frame(s, spec) for s in seed_list for spec in exps[s].scene_specs()]
+    tasks_dir = run_dir / "tasks"
+    tasks_dir.mkdir(exist_ok=True)
+
+    def task_path(f: _Frame) -> Path:
+        return tasks_dir / f"{f.key}.json"
+
+    todo = [f for f in frames
+            if _read_task(task_path(f), f, exp.config_hash, digest) is None]
+    reused = len(frames) - len(todo)
+    panels = {frames[i] for i in panel_frames(exp.kind, [f.spec for f in frames])}
+    jobs = [TaskJob(exps[f.seed], f.spec, f.seed, root, artefacts=f in panels) for f in todo]
+    failures: list[dict] = []
+    interrupted: RunInterrupted | None = None
+    stopped_early = False
+    t0 = time.perf_counter()
+    with _Signals():
+        try:
+            results = run_tasks(TASKS[exp.kind], jobs, workers=workers, dask=dask,
+                                desc=exp.name, quiet=quiet)
+            try:
+                for n, (i, result, err) in enumerate(results, start=1):
+                    f = todo[i]
+                    if err is not None:
+                        failures.append({"scene": f.spec.name, "scene_hash": f.key,
+                                         "seed": f.seed, **err.as_dict()})
+                        if _all_alike(failures, n, len(todo)):
+                            stopped_early = True
+                            break
+                        continue
+                    for m, text in result.get("method_errors", {}).items():
+                        failures.append({"scene": f.spec.name, "scene_hash": f.key,
+                                         "seed": f.seed, "method": m, "type": "MethodError",
+                                         "message": text, "traceback": ""})
+                    names = _write_figures(run_dir, result.pop("figures", {}))
+                    atomic_write_text(task_path(f), json.dumps(
+                        {"schema": TASK_SCHEMA, "config_hash": exp.config_hash,
+                         "code": digest, "scene": f.spec.name, "scene_hash": f.key,
+                         "seed": f.seed, "spec": f.spec.to_dict(), "figures": names,
+                         "outcomes": [], "false_positives": [], **result}))
+            finally:
+                results.close()  # stops the workers when the loop ended early
+        except RunInterrupted as exc:
+            interrupted = exc
+        except KeyboardInterrupt:
+            interrupted = RunInterrupted(signal.SIGINT)
     elapsed = time.perf_counter() - t0
 
-    rows, task_times = [], []
-    for spec in specs:
-        p = task_path(spec)
-        if p.exists():
-            data = json.loads(p.read_text())
-            if data.get("config_hash") == config_hash:
-                rows.extend(data["rows"])
-    table = pd.DataFrame(rows)
-    atomic_write_text(run_dir / "results.csv", table.to_csv(index=False))
-    if not table.empty and "time_method_s" in table:
-        task_times = table.groupby("scene")["time_method_s"].sum().tolist()
+    finished = _write_tables(run_dir, frames, task_path, exp.config_hash, digest,
+                             recognition=exp.kind == "recognition")
+    if exp.kind == "edges" and finished:
+        _edge_summary(run_dir, exp)
+    failed_keys = {f["scene_hash"] for f in failures}
     manifest = {
-        "experiment": exp.name, "kind": exp.kind, "experiment_source": str(experiment),
-        "version": exp.version,
-        "config": exp.raw, "config_hash": config_hash, "seed": exp.seed,
-        "frame_seeds": [s.seed for s in specs], "scenes": [s.name for s in specs],
-        "git_revision": _git_revision(), "packages": _versions(),
+        "experiment": exp.name, "kind": exp.kind, "experiment_source": str(source),
+        "version": exp.version, "config": exp.raw, "config_hash": exp.config_hash,
+        "methods": [m.name for m in exp.methods], "metrics": dict(exp.metrics),
+        "evaluation": _plain(exp.evaluation),
+        "seed": seed_list[0], "seeds": list(seed_list),
+        "frame_seeds": [f.spec.seed for f in frames], "scenes": [f.spec.name for f in frames],
+        "tasks": {"expected": [f.key for f in frames], "finished": finished,
+                  "failed": sorted(failed_keys),
+                  "missing": [f.key for f in frames
+                              if f.key not in finished and f.key not in failed_keys]},
+        "code": code, "git_revision": code["git_revision"], "packages": _versions(),
         "executor": {"dask": dask} if dask else {"workers": workers},
         "timings": {"wall_s": round(elapsed, 3), "tasks_run": len(todo) - len(failures),
-                    "tasks_reused": done, "method_s_total": round(sum(task_times), 3)},
-        "failures": failures, "frame_cache": str(cache.root),
+                    "tasks_reused": reused},
+        "failures": failures, "stopped_early": stopped_early,
+        "interrupted": interrupted is not None, "frame_cache": root,
     }
     atomic_write_text(run_dir / "manifest.json", json.dumps(manifest, indent=1, default=str))
+    if interrupted is not None:
+        raise RunInterrupted(interrupted.signum,
+                             f"interrupted; {len(finished)} of {len(frames)} tasks are kept "
+                             f"in {run_dir}; run the same command again to resume")
     if failures:
-        names = ", ".join(f["scene"] for f in failures[:5])
-        raise RuntimeError(f"{len(failures)} of {len(specs)} tasks failed ({names}); the "
-                           f"others are in {run_dir}; see manifest.json")
+        raise RunFailed(_failure_text(failures, len(frames), run_dir, stopped_early))
     return run_dir
+
+
+def _plain(obj) -> dict:
+    """A dataclass or namespace as a plain dict (for the manifest)."""
+    from dataclasses import asdict, is_dataclass
+
+    return asdict(obj) if is_dataclass(obj) else dict(vars(obj))
+
+
+def _all_alike(failures: list[dict], completed: int, total: int) -> bool:
+    """True when the first FAIL_FAST completed tasks all failed with one error."""
+    k = min(FAIL_FAST, total)
+    if completed != k or len(failures) != k or k < 2:
+        return False
+    return len({(f["type"], f["message"]) for f in failures}) == 1 and k < total
+
+
+def _failure_text(failures: list[dict], total: int, run_dir: Path, stopped: bool) -> str:
+    f = failures[0]
+    head = (f"the first {len(failures)} tasks all failed alike; stopped the run"
+            if stopped else f"{len(failures)} of {total} tasks failed")
+    names = ", ".join(x["scene"] or x["scene_hash"] for x in failures[:5])
+    tb = "\n".join("    " + line for line in f.get("traceback", "").splitlines())
+    return (f"{head} ({names}); the others are kept in {run_dir}\n"
+            f"  first failure, {f['scene'] or f['scene_hash']}: {f['type']}: {f['message']}"
+            + (f"\n{tb}" if tb else ""))
+
+
+def _edge_summary(run_dir: Path, exp: Experiment) -> None:
+    """ODS / OIS / AP per method over the run's frames (``edge_summary.json``), computed
+    once when the run is made so that a report only reads it."""
+    from harness.edge_eval import benchmark
+
+    results = pd.read_csv(run_dir / "results.csv", dtype={"method": str})
+    out = {}
+    for m, sub in results.groupby("method", sort=False):
+        counts = [json.loads(x) for x in sub["sweep"]]
+        out[m] = benchmark([np.asarray(c) for c in counts], exp.evaluation.thresholds)
+    atomic_write_text(run_dir / "edge_summary.json", json.dumps(out, indent=1))
+
+
+def _write_figures(run_dir: Path, figures: dict[str, bytes]) -> list[str]:
+    for name, data in figures.items():
+        atomic_write_bytes(run_dir / "figures" / name, data)
+    return sorted(figures)
+
+
+def _write_tables(run_dir: Path, frames, task_path, config_hash: str, digest: str, *,
+                  recognition: bool) -> list[str]:
+    """Rebuild every table from the sound task files of ``frames``; return their keys.
+
+    Recognition runs always get ``outcomes.csv`` and ``false_positives.csv`` (a run with
+    no false positive has a header-only file); other kinds only ``results.csv``."""
+    parts: dict[str, list[dict]] = {name: [] for name in TABLES}
+    finished = []
+    for f in frames:
+        data = _read_task(task_path(f), f, config_hash, digest)
+        if data is None:
+            continue
+        finished.append(f.key)
+        for name, key in TABLES.items():
+            parts[name].extend({"seed": f.seed, **r} for r in data[key])
+    for name, rows in parts.items():
+        if name == "results.csv" or recognition:
+            table = pd.DataFrame(rows)
+            if table.empty and name in COLUMNS:
+                table = pd.DataFrame(columns=COLUMNS[name])
+            atomic_write_text(run_dir / name, table.to_csv(index=False))
+        else:
+            (run_dir / name).unlink(missing_ok=True)
+    return finished
+
+
+def exit_code(exc: BaseException) -> int:
+    """The process exit code for an exception from :func:`run_experiment`."""
+    if isinstance(exc, RunInterrupted):
+        return 128 + int(exc.signum)
+    return 1 if isinstance(exc, RunFailed) else 2
+
+

@@ -33,9 +33,13 @@ class MatchTolerance:
 
 @dataclass(frozen=True)
 class FrameScore:
-    matched: list[bool]  # per object
-    correct: NDArray[np.bool_]  # per candidate
+    """Per object: ``matched`` and ``matches`` (which candidates are correct for it);
+    per candidate: ``correct`` (correct for some object)."""
+
+    matched: list[bool]
+    correct: NDArray[np.bool_]
     object_ids: list[int]
+    matches: list[NDArray[np.bool_]]
 
     @property
     def false_negatives(self) -> int:
@@ -79,10 +83,11 @@ def score_frame(cand: Candidates, instance: NDArray, records: list[dict], fx: fl
     """Score one frame's candidates against its ordnance records."""
     objects = [r for r in records if r.get("kind") == "ordnance"]
     correct = np.zeros(len(cand), bool)
-    matched = []
+    matches = []
     for rec in objects:
         hit = candidate_matches(cand, instance == rec["id"], rec["axis_px"], fx,
                                 rec["diameter"], rec["range_m"], tol)
-        matched.append(bool(hit.any()))
+        matches.append(hit)
         correct |= hit
-    return FrameScore(matched, correct, [r["id"] for r in objects])
+    return FrameScore([bool(h.any()) for h in matches], correct, [r["id"] for r in objects],
+                      matches)

@@ -1,98 +1,203 @@
-"""Top-level task functions (picklable, so worker processes and Dask can run them)."""
+"""One task per frame and experiment kind: top-level functions of a picklable job.
+
+A worker receives the parsed :class:`~harness.config.Experiment` and the frame's
+:class:`~scenes.spec.SceneSpec` (frozen, picklable), never a name to re-read, so a remote
+Dask worker and a file edited mid-run cannot change what is computed. Each kind's task
+loads the frame, takes the shared range from :func:`harness.pipeline.frame_range` and
+runs the methods through :func:`harness.pipeline.run_method` or
+:func:`harness.pipeline.recognise`.
+
+A task returns ``{"rows": [...], ...}``: ``rows`` become ``results.csv``; recognition
+tasks also give ``outcomes`` (one per object and method) and ``false_positives``.
+``figures`` (name -> PNG bytes) are written by the runner into ``RUN/figures/``, so that
+``harness report`` reads only the run folder.
+"""
 
 from __future__ import annotations
 
 import itertools
 import json
+import math
+import time
+from dataclasses import dataclass
 
-from scenes.cache import FrameCache
+import cv2
+import numpy as np
+
+from harness.config import Experiment
+from harness.pipeline import (
+    MethodError,
+    frame_range,
+    recognise,
+    run_method,
+    scale_constant,
+    scale_facts,
+)
+from harness.scoring import score_frame
+from scenes import frame_cache
+from scenes.frame import Frame
 from scenes.spec import SceneSpec
+
+
+@dataclass(frozen=True)
+class TaskJob:
+    """What a worker needs for one frame: the experiment, the frame's spec, the seed of
+    the experiment it belongs to, the frame cache's root, and whether to return the
+    figure data of this frame."""
+
+    experiment: Experiment
+    spec: SceneSpec
+    seed: int
+    cache_root: str
+    artefacts: bool = False
 
 
 def render_frame(job: tuple[dict, str]) -> str:
     """Make sure the frame of a spec is in the cache at ``root``; return its path."""
     spec_dict, root = job
-    cache = FrameCache(root)
+    cache = frame_cache(root)
     spec = SceneSpec.from_dict(spec_dict)
-    if spec not in cache:
-        cache.get(spec)
+    cache.get(spec)
     return str(cache.path(spec))
 
 
-def _load(job: tuple[str, dict, dict, str]):
-    """(experiment, spec, frame) of a task: the experiment with its seed override, and
-    the frame from the cache (rendered on a miss)."""
-    from harness.config import load_experiment
-
-    experiment_ref, overrides, spec_dict, root = job
-    exp = load_experiment(experiment_ref, **overrides)
-    spec = SceneSpec.from_dict(spec_dict)
-    return exp, spec, FrameCache(root).get(spec)
+def _load(job: TaskJob) -> tuple[Frame, str]:
+    cache = frame_cache(job.cache_root)
+    return cache.get(job.spec), cache.key(job.spec)
 
 
-def recognition_task(job: tuple[str, dict, dict, str]) -> dict:
-    """One frame of a recognition experiment: every method's candidates and scores.
+def _base_row(job: TaskJob) -> dict:
+    return {"experiment": job.experiment.name, "scene": job.spec.name,
+            "scene_hash": job.spec.content_hash(), "frame_seed": job.spec.seed}
 
-    ``job`` is (experiment name or path, experiment seed override dict, spec dict, cache
-    root). Returns ``{"rows": [...], "candidates": {method: records}}``.
-    """
-    import time
 
-    from harness.pipeline import run_methods
-    from harness.scoring import score_frame
+def _display(image: np.ndarray) -> np.ndarray:
+    """Linear grey in [0, 1] to gamma-encoded 8-bit, for figures."""
+    return (np.clip(image, 0, 1) ** (1 / 2.2) * 255).astype(np.uint8)
 
+
+def _png(image: np.ndarray) -> bytes:
+    ok, buf = cv2.imencode(".png", image)
+    if not ok:  # pragma: no cover - OpenCV encodes any uint8 image
+        raise ValueError("PNG encoding failed")
+    return buf.tobytes()
+
+
+def los_angle(yaw_deg: float) -> float:
+    """Angle in degrees (0-90) between an object's axis and the line of sight to it."""
+    a = abs(float(yaw_deg)) % 180.0
+    return min(a, 180.0 - a)
+
+
+def object_crop(frame: Frame, record: dict, *, size: int = 128) -> tuple[list[int], bytes]:
+    """A small PNG of the left image around an object, and its box ``[x0, y0, x1, y1]``."""
+    h, w = frame.left.shape
+    (u0, v0), (u1, v1) = record["axis_px"]
+    width = frame.rig["fx"] * record["diameter"] / record["range_m"]
+    pad = max(16.0, 1.5 * width)
+    x0, x1 = int(max(0, min(u0, u1) - pad)), int(min(w, max(u0, u1) + pad + 1))
+    y0, y1 = int(max(0, min(v0, v1) - pad)), int(min(h, max(v0, v1) + pad + 1))
+    crop = _display(frame.left[y0:y1, x0:x1])
+    scale = size / max(crop.shape)
+    if scale < 1:
+        crop = cv2.resize(crop, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+    return [x0, y0, x1, y1], _png(crop)
+
+
+def recognition_task(job: TaskJob) -> dict:
+    """One frame of a recognition experiment: every method's candidates and scores,
+    one outcome per object and method, one row per false positive."""
+    exp = job.experiment
     t0 = time.perf_counter()
-    exp, spec, frame = _load(job)
+    frame, key = _load(job)
     t_frame = time.perf_counter() - t0
-    cands, times, facts = run_methods(frame, list(exp.methods), exp.pipeline)
+    t0 = time.perf_counter()
+    range_m, facts = frame_range(frame, exp.pipeline, frame_key=key,
+                                 cache_root=job.cache_root)
+    facts = {**facts, "time_range_s": time.perf_counter() - t0,
+             **scale_facts(frame, exp.pipeline, range_m)}
+    cands, times, errors = recognise(frame, exp.methods, exp.pipeline, range_m)
     fx = frame.rig["fx"]
-    target = [r for r in frame.records if r["kind"] == "ordnance"]
-    scores = {m.name: score_frame(cands[m.name], frame.instance, frame.records, fx)
-              for m in exp.methods}
-    rows = []
+    targets = [r for r in frame.records if r["kind"] == "ordnance"]
+    truth_range = np.nan_to_num(frame.range, nan=np.inf)
+    base = _base_row(job)
+    rows, outcomes, fps, records, figures = [], [], [], {}, {}
+    crops = {r["id"]: object_crop(frame, r) for r in targets}
+    for rid, (_box, png) in crops.items():
+        figures[f"crops/{base['scene_hash']}-{job.seed}-{rid}.png"] = png
     for m in exp.methods:
-        s = scores[m.name]
+        if m.name not in cands:
+            continue
+        c = cands[m.name]
+        s = score_frame(c, frame.instance, frame.records, fx)
         rows.append({
-            "experiment": exp.name, "scene": spec.name or spec.content_hash(),
-            "scene_hash": spec.content_hash(), "frame_seed": spec.seed, "method": m.name,
-            "sigma": str(m.sigma) if m.sigma is not None else "+".join(m.union),
-            "objects": len(target),
-            "range_m": target[0]["range_m"] if target else float("nan"),
-            "yaw_deg": target[0]["yaw_deg"] if target else float("nan"),
-            "buried": target[0]["buried"] if target else float("nan"),
-            "object_pixels": target[0]["pixels"] if target else 0,
-            "candidates": len(cands[m.name]), "true_positives": s.true_positives,
+            **base, "method": m.name,
+            "sigma": str(m.sigma) if m.sigma is not None else (
+                "+".join(m.union) or m.detector or m.baseline),
+            "objects": len(targets),
+            "range_m": targets[0]["range_m"] if targets else float("nan"),
+            "yaw_deg": targets[0]["yaw_deg"] if targets else float("nan"),
+            "buried": targets[0]["buried"] if targets else float("nan"),
+            "object_pixels": targets[0]["pixels"] if targets else 0,
+            "candidates": len(c), "true_positives": s.true_positives,
             "false_negatives": s.false_negatives, "false_positives": s.false_positives,
             "time_method_s": times[m.name], "time_frame_s": t_frame, **facts,
         })
-    return {"rows": rows,
-            "candidates": {m: c.to_records() for m, c in cands.items()},
-            "correct": {m: s.correct.tolist() for m, s in scores.items()}}
+        for rec, hits in zip(targets, s.matches, strict=True):
+            idx = np.flatnonzero(hits)
+            outcomes.append({**base, "method": m.name, "object_id": rec["id"],
+                             "range_m": rec["range_m"], "yaw_deg": rec["yaw_deg"],
+                             "los_angle_deg": los_angle(rec["yaw_deg"]),
+                             "object_pixels": rec["pixels"], "hit": bool(idx.size),
+                             "candidate": int(idx[0]) if idx.size else -1,
+                             "crop_box": json.dumps(crops[rec["id"]][0])})
+        h, w = truth_range.shape
+        for i in np.flatnonzero(~s.correct):
+            x, y = (float(v) for v in c.centre[i])
+            r = truth_range[min(max(round(y), 0), h - 1), min(max(round(x), 0), w - 1)]
+            fps.append({**base, "method": m.name, "candidate": int(i), "x": round(x, 2),
+                        "y": round(y, 2), "range_m": float(r) if np.isfinite(r) else None})
+        records[m.name] = {"candidates": c.to_records(), "correct": s.correct.tolist()}
+    if job.artefacts:
+        figures[f"frames/{base['scene_hash']}.png"] = _png(_display(frame.left))
+    return {"rows": rows, "outcomes": outcomes, "false_positives": fps,
+            "candidates": {m: v["candidates"] for m, v in records.items()},
+            "correct": {m: v["correct"] for m, v in records.items()},
+            "truth": [r["axis_px"] for r in targets],
+            "method_errors": errors, "figures": figures}
 
 
-def edges_task(job: tuple[str, dict, dict, str]) -> dict:
+def _band_masks(range_gt: np.ndarray, bands) -> list[np.ndarray]:
+    return [(range_gt >= lo) & (range_gt < hi) for lo, hi in itertools.pairwise(bands)]
+
+
+def edges_task(job: TaskJob) -> dict:
     """One frame of an edge experiment: each method's edge map against the exact ground
     truth edges (one-to-one matching), per range band, and over a threshold sweep."""
-    import numpy as np
-
     from harness.edge_eval import Counts, image_counts, match_edges, pratt_fom
-    from harness.pipeline import frame_range, method_edges
     from rangescale.baselines import baseline_response
     from rangescale.edges import nonmax_suppression
 
-    exp, spec, frame = _load(job)
-    metrics = exp.metrics
-    tol = float(metrics.get("tolerance_px", 2.0))
-    bands = list(metrics.get("range_bands", [2, 5, 10, 20, 40]))
-    sweep = int(metrics.get("thresholds", 9))
-    range_m, facts = frame_range(frame, exp.pipeline)
+    exp = job.experiment
+    ev = exp.evaluation
+    frame, key = _load(job)
+    range_m, facts = frame_range(frame, exp.pipeline, frame_key=key,
+                                 cache_root=job.cache_root)
+    facts.update(scale_facts(frame, exp.pipeline, range_m))
     gt = frame.edges
-    r_gt = np.nan_to_num(frame.range, nan=np.inf)
-    rows = []
+    masks = _band_masks(np.nan_to_num(frame.range, nan=np.inf), ev.range_bands)
+    rows, errors, figures = [], {}, {}
     for m in exp.methods:
-        res = method_edges(frame, m, exp.pipeline, range_m)
-        if m.baseline:
-            edges, soft = res, baseline_response(frame.left, m.baseline)
+        try:
+            res = run_method(m, exp.pipeline, frame.left, range_m, frame.rig["fx"],
+                             need_gradients=False)
+        except MethodError as exc:
+            errors[m.name] = str(exc)
+            continue
+        if isinstance(res, np.ndarray):  # a bare edge map: its own soft map is itself
+            edges = res
+            soft = (baseline_response(frame.left, m.baseline) if m.baseline
+                    else res.astype(np.float32))
         else:
             edges = res.edges
             soft = np.where(nonmax_suppression(res.gx, res.gy, res.magnitude),
@@ -100,62 +205,115 @@ def edges_task(job: tuple[str, dict, dict, str]) -> dict:
         on = soft > 0
         scale = float(np.quantile(soft[on], 0.98)) if on.any() else 1.0
         soft = np.clip(soft / scale, 0, 1)
-        mp, mg = match_edges(edges, gt, tol)
+        mp, mg = match_edges(edges, gt, ev.tolerance_px)
         c = Counts(int(mg.sum()), int(gt.sum()), int(mp.sum()), int(edges.sum()))
-        per_band = []
-        for lo, hi in itertools.pairwise(bands):
-            sel = (r_gt >= lo) & (r_gt < hi)
-            per_band.append([int((mg & sel).sum()), int((gt & sel).sum()),
-                             int((mp & sel).sum()), int((edges & sel).sum())])
-        counts = image_counts(soft, [gt], n_thresholds=sweep, max_dist_fraction=tol / float(
-            np.hypot(*gt.shape)), thin_maps=False)
-        rows.append({"experiment": exp.name, "scene": spec.name,
-                     "scene_hash": spec.content_hash(), "method": m.name,
-                     "precision": c.precision, "recall": c.recall,
-                     "f": c.f, "pratt": pratt_fom(edges, gt), "edge_pixels": int(edges.sum()),
-                     "gt_pixels": int(gt.sum()), "bands": json.dumps(per_band),
-                     "sweep": json.dumps(counts.tolist()), **facts})
-    return {"rows": rows}
+        per_band = [[int((mg & s).sum()), int((gt & s).sum()), int((mp & s).sum()),
+                     int((edges & s).sum())] for s in masks]
+        counts = image_counts(soft, [gt], n_thresholds=ev.thresholds,
+                              max_dist_fraction=ev.tolerance_px / float(np.hypot(*gt.shape)),
+                              thin_maps=False)
+        rows.append({**_base_row(job), "method": m.name, "precision": c.precision,
+                     "recall": c.recall, "f": c.f, "pratt": pratt_fom(edges, gt),
+                     "edge_pixels": int(edges.sum()), "gt_pixels": int(gt.sum()),
+                     "bands": json.dumps(per_band), "sweep": json.dumps(counts.tolist()),
+                     **facts})
+        if job.artefacts:
+            figures[f"edges/{m.name}.png"] = _png(edges.astype(np.uint8) * 255)
+    if job.artefacts:
+        figures["left.png"] = _png(_display(frame.left))
+        figures["edges/ground truth.png"] = _png(gt.astype(np.uint8) * 255)
+        figures.update(_photograph_figures())
+    return {"rows": rows, "method_errors": errors, "figures": figures}
 
 
-def corners_task(job: tuple[str, dict, dict, str]) -> dict:
+def _photograph_figures(methods=(1.0, 2.0, 4.0, "variable"), K: float = 13.8) -> dict:
+    """scikit-image's photographs with the range a ground plane seen by the default rig
+    would have (fx scaled to the photo's height), edges at sigma 1, 2, 4 and K / R."""
+    from skimage import color, data
+
+    from rangescale import canny, scale_from_range
+    from scenes.rig import build_rig
+    from scenes.spec import RigSpec
+
+    out = {}
+    for name in ("camera", "astronaut", "coffee"):
+        img = getattr(data, name)()
+        grey = color.rgb2gray(img) if img.ndim == 3 else img / 255.0
+        h, w = grey.shape
+        rig = build_rig(RigSpec(width=w, height_px=h, fx=700.0 * h / 500.0))
+        cam = rig.camera
+        dz = (cam.rays() @ rig.left_pose[:3, :3].T)[..., 2]
+        depth = np.where(dz < 0, -rig.left_pose[2, 3] / np.minimum(dz, -1e-9), np.nan)
+        range_m = depth * cam.ray_norm()
+        out[f"photographs/{name}/photograph.png"] = _png((grey * 255).astype(np.uint8))
+        for m in methods:
+            sigma = (scale_from_range(range_m, K * h / 500.0).sigma if m == "variable"
+                     else float(m))
+            edges = canny(grey, sigma)
+            out[f"photographs/{name}/sigma {m}.png"] = _png(edges.astype(np.uint8) * 255)
+    return out
+
+
+def corners_task(job: TaskJob) -> dict:
     """One frame of a corner experiment: Foerstner corners per square metre of visible
     ground, per range band."""
-    import numpy as np
-
-    from harness.pipeline import frame_range, method_sigma
+    from harness.pipeline import method_call
     from rangescale import detect_corners
 
-    exp, spec, frame = _load(job)
-    bands = list(exp.metrics.get("range_bands", [3, 6, 10, 15, 22, 32]))
-    range_m, facts = frame_range(frame, exp.pipeline)
+    exp = job.experiment
+    ev = exp.evaluation
+    frame, key = _load(job)
+    range_m, facts = frame_range(frame, exp.pipeline, frame_key=key,
+                                 cache_root=job.cache_root)
     area = ground_area_per_pixel(frame)
     r_gt = np.nan_to_num(frame.range, nan=np.inf)
-    rows = []
+    masks = _band_masks(r_gt, ev.range_bands)
+    rows, figures = [], {}
     for m in exp.methods:
-        sigma = method_sigma(frame, m, exp.pipeline, range_m)
-        corners = detect_corners(frame.left, sigma, bank=exp.pipeline.bank,
-                                 q_min=float(exp.metrics.get("q_min", 0.5)))
-        cr = r_gt[corners[:, 0], corners[:, 1]] if len(corners) else np.zeros(0)
+        _fn, params = method_call(m, exp.pipeline)
+        if m.sigma == "variable":
+            from rangescale import scale_from_range
+
+            sigma = scale_from_range(range_m, scale_constant(frame, exp.pipeline),
+                                     bank=exp.pipeline.bank).sigma
+        elif m.sigma == "lindeberg":
+            from rangescale import lindeberg_scale
+
+            sigma = lindeberg_scale(frame.left, bank=exp.pipeline.bank)
+        else:
+            sigma = float(params["sigma"])
+        corners = detect_corners(frame.left, sigma, bank=exp.pipeline.bank, q_min=ev.q_min)
+        rows_, cols_ = _corner_rc(corners)
+        cr = r_gt[rows_, cols_] if len(corners) else np.zeros(0)
+        lo_hi = list(itertools.pairwise(ev.range_bands))
         density = []
-        for lo, hi in itertools.pairwise(bands):
-            sel = (r_gt >= lo) & (r_gt < hi)
+        for (lo, hi), sel in zip(lo_hi, masks, strict=True):
             n = int(((cr >= lo) & (cr < hi)).sum())
             a = float(area[sel].sum())
             density.append(n / a if a > 0 else float("nan"))
-        rows.append({"experiment": exp.name, "scene": spec.name,
-                     "scene_hash": spec.content_hash(), "method": m.name,
-                     "corners": len(corners), "density": json.dumps(density), **facts})
-    return {"rows": rows}
+        rows.append({**_base_row(job), "method": m.name, "corners": len(corners),
+                     "density": json.dumps(density), **facts})
+        if job.artefacts:
+            marked = (0.6 * _display(frame.left)).astype(np.uint8)
+            for r, c in zip(rows_, cols_, strict=True):
+                cv2.circle(marked, (int(c), int(r)), 3, 255, 1)
+            figures[f"corners/{m.name}.png"] = _png(marked)
+    if job.artefacts:
+        figures["left.png"] = _png(_display(frame.left))
+    return {"rows": rows, "figures": figures}
 
 
-def ground_area_per_pixel(frame):
+def _corner_rc(corners: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(rows, cols) of corner points given as (N, 2) (row, col)."""
+    c = np.asarray(corners).reshape(-1, 2).astype(int)
+    return c[:, 0], c[:, 1]
+
+
+def ground_area_per_pixel(frame: Frame) -> np.ndarray:
     """World area (m^2) each pixel covers on the surface it sees, taking the surface as
     horizontal: ``R**2 * solid_angle / cos(incidence)`` with the pixel's solid angle
     ``cos(a)**3 / (fx fy)`` (``a`` its angle off the optical axis), which is
     ``Z**2 cos(a) / (fx fy cos(incidence))``; 0 where nothing was hit."""
-    import numpy as np
-
     rig = frame.rig
     world = frame.stereo_rig.camera.rays() @ np.asarray(rig["left_pose"])[:3, :3].T
     norm = np.linalg.norm(world, axis=-1)
@@ -174,104 +332,131 @@ SALIENCE_PAIRS = {"strength": ("strength_px", "strength_m"),
                   "straightness": ("curvature_px", "curvature_m")}
 
 
-def salience_task(job: tuple[str, dict, dict, str]) -> dict:
+def salience_task(job: TaskJob) -> dict:
     """One frame of the salience experiment: chains of the variable-scale edges, labelled
     object boundary (most pixels within 2 px of an object's silhouette) or terrain
     texture (none), with every salience measure."""
-    import cv2
-    import numpy as np
-
-    from harness.pipeline import frame_range, method_edges
     from rangescale.chains import link_edges
     from rangescale.salience import chain_salience
 
-    exp, spec, frame = _load(job)
-    range_m, _facts = frame_range(frame, exp.pipeline)
-    rows = []
+    exp = job.experiment
+    ev = exp.evaluation
+    frame, key = _load(job)
+    range_m, _facts = frame_range(frame, exp.pipeline, frame_key=key,
+                                  cache_root=job.cache_root)
     objects = frame.edges_occluding & (frame.instance >= 2)
     # Silhouettes of objects: the object-side contour and the ground pixels beside it.
     near = cv2.dilate(objects.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
-    for m in exp.methods:
-        res = method_edges(frame, m, exp.pipeline, range_m)
+    rows, figures = [], {}
+    for i, m in enumerate(exp.methods):
+        res = run_method(m, exp.pipeline, frame.left, range_m, frame.rig["fx"],
+                         need_gradients=True)
         chains = link_edges(res.edges)
-        keep = chains.sizes >= int(exp.metrics.get("min_chain", 8))
+        keep = chains.sizes >= ev.min_chain
         sal = chain_salience(chains, res.magnitude, res.orientation, range_m, frame.rig["fx"])
         frac = np.bincount(chains.label, chains.sample(near).astype(float),
                            minlength=len(chains)) / np.maximum(chains.sizes, 1)
         for k in np.flatnonzero(keep & ((frac >= 0.5) | (frac == 0))):
-            rows.append({"experiment": exp.name, "scene": spec.name,
-                         "scene_hash": spec.content_hash(), "method": m.name, "chain": int(k),
+            rows.append({**_base_row(job), "method": m.name, "chain": int(k),
                          "object": bool(frac[k] >= 0.5), "pixels": int(chains.sizes[k]),
                          **{name: float(v[k]) for name, v in sal.items()}})
-    return {"rows": rows}
+        if job.artefacts and i == 0:
+            figures.update(_salience_figures(frame, chains, sal))
+    return {"rows": rows, "figures": figures}
 
 
-def holes_task(job: tuple[str, dict, dict, str]) -> dict:
+def _salience_figures(frame: Frame, chains, sal: dict, top: int = 15) -> dict:
+    """The top chains of a frame by image strength and by range strength."""
+    base = (0.5 * _display(frame.left)).astype(np.uint8)
+    out = {}
+    for col in ("strength_px", "strength_m"):
+        img = base.copy()
+        for k in np.argsort(-sal[col])[:top]:
+            p = chains.chain(int(k))
+            img[p[:, 0], p[:, 1]] = 255
+        out[f"salience/top {top} by {col}.png"] = _png(img)
+    return out
+
+
+def holes_task(job: TaskJob) -> dict:
     """One frame of the hole-filling stress test: for every hole model, fraction and fill
     method, holes punched into the ground-truth range, filled, and the damage measured:
     range error and scale-map error on the holes, edge F (frames with albedo edges) and
-    recognition errors (frames with ordnance)."""
-    import numpy as np
-
+    recognition errors (frames with ordnance), through the same pipeline as Table 1."""
+    from harness import plugins
     from harness.edge_eval import precision_recall
-    from harness.pipeline import scale_constant
-    from harness.scoring import score_frame
-    from rangescale import detect_edges, fill_holes, scale_from_range
+    from rangescale import scale_from_range
     from rangescale.holes import make_holes
-    from rangescale.ordnance import find_ordnance
 
-    exp, spec, frame = _load(job)
+    exp = job.experiment
+    ev = exp.evaluation
     cfg = exp.pipeline
-    met = exp.metrics
+    frame, _key = _load(job)
     truth = frame.range.astype(np.float64)
     hit = np.isfinite(truth)
-    truth_filled = fill_holes(truth, hit)
     K = scale_constant(frame, cfg)
-    sigma_true = scale_from_range(truth_filled, K, bank=cfg.bank).sigma
+    sigma_true = scale_from_range(plugins.fill(truth, hit, "nearest"), K, bank=cfg.bank).sigma
+    variable = next((m for m in exp.methods if m.sigma == "variable"), None)
+    if variable is None:
+        raise ValueError(f"experiment {exp.name!r}: the holes experiment needs a method "
+                         "with sigma = 'variable'")
     has_edges = bool(frame.edges_albedo.any())
     has_targets = any(r["kind"] == "ordnance" for r in frame.records)
     fx = frame.rig["fx"]
+    points = [(m, f) for m in ev.hole_models for f in ev.fractions]
     matcher_valid = None
-    points = [(m, f) for m in met.get("hole_models", ["dropout"])
-              for f in met.get("fractions", [0.0, 0.2])]
-    if met.get("matcher", True):
-        from rangescale import stereo_match
-
-        disp = stereo_match(frame.left, frame.right, cfg.max_disparity)
-        matcher_valid = disp.valid
-        points.append(("matcher", float(1 - disp.valid[hit].mean())))
+    if ev.matcher_holes:
+        match = plugins.resolve(cfg.matcher, "matcher")
+        matcher_valid = match(frame.left, frame.right, cfg.max_disparity,
+                              window=cfg.stereo_window).valid
+        points.append(("matcher", float(1 - matcher_valid[hit].mean())))
     rows = []
     for model, fraction in points:
         if model == "matcher":
             valid = matcher_valid & hit
         else:
-            valid = make_holes(truth.shape, model, fraction, seed=spec.seed, image=frame.left,
-                               range_m=truth) & hit
+            valid = make_holes(truth.shape, model, fraction, seed=job.spec.seed,
+                               image=frame.left, range_m=truth) & hit
         holes = hit & ~valid
-        for fill in met.get("fills", ["nearest"]):
-            if fill == "none":
-                r = np.where(valid, truth, np.nan)
-            else:
-                r = fill_holes(truth, valid, method=fill)
+        for fill in ev.fills:
+            r = (np.where(valid, truth, np.nan) if fill == "none"
+                 else plugins.fill(truth, valid, fill))
             sm = scale_from_range(r, K, bank=cfg.bank)
-            row = {"experiment": exp.name, "scene": spec.name, "scene_hash": spec.content_hash(),
-                   "model": model, "fraction": round(float(fraction), 4),
+            row = {**_base_row(job), "model": model, "fraction": round(float(fraction), 4),
                    "measured_fraction": float(holes.sum() / max(hit.sum(), 1)), "fill": fill}
             if holes.any() and fill != "none":
                 row["range_rel_error"] = float(np.median(np.abs(r[holes] - truth[holes])
                                                          / truth[holes]))
             row["scale_log2_error"] = float(np.mean(np.abs(
                 np.log2(sm.sigma[hit]) - np.log2(sigma_true[hit]))))
-            res = detect_edges(frame.left, sm.sigma, bank=cfg.bank,
-                               high_quantile=cfg.high_quantile, low_ratio=cfg.low_ratio)
+            # With no fill, holes are NaN: invalid range, smoothed at the bank's largest scale.
+            res = run_method(variable, cfg, frame.left, r, fx, need_gradients=True)
             if has_edges:
-                row["edge_f"] = precision_recall(res.edges, frame.edges,
-                                                 float(met.get("tolerance_px", 2.0)))["f"]
+                row["edge_f"] = precision_recall(res.edges, frame.edges, ev.tolerance_px)["f"]
             if has_targets and fill != "none":
-                cand = find_ordnance(res.edges, res.orientation, r, fx,
-                                     magnitude=res.magnitude, cues=cfg.cues)
-                s = score_frame(cand, frame.instance, frame.records, fx)
+                cands, _t, _e = recognise(frame, (variable,), cfg, r)
+                s = score_frame(cands[variable.name], frame.instance, frame.records, fx)
                 row["false_negatives"] = s.false_negatives
                 row["false_positives"] = s.false_positives
             rows.append(row)
     return {"rows": rows}
+
+
+#: The task function of each experiment kind.
+TASKS = {"recognition": recognition_task, "edges": edges_task, "corners": corners_task,
+         "salience": salience_task, "holes": holes_task}
+
+
+def panel_frames(kind: str, specs: list[SceneSpec]) -> set[int]:
+    """Indices of the frames whose figure data a run keeps (see ``TaskJob.artefacts``):
+    the first frame; for recognition the nearest object's frame and the one nearest
+    15 m (the paper's Fig. 7: close range, and medium range)."""
+    if not specs:
+        return set()
+    if kind != "recognition":
+        return {0}
+    ranges = [min((o.range_m for o in s.objects if o.kind == "ordnance"), default=math.inf)
+              for s in specs]
+    near = int(np.argmin(ranges))
+    medium = int(np.argmin([abs(r - 15.0) for r in ranges]))
+    return {near, medium}

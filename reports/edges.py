@@ -24,11 +24,10 @@ def _f(r, p):
     return np.where(s > 0, 2 * r * p / np.where(s > 0, s, 1), 0.0)
 
 
-def summarise_edges(results: pd.DataFrame, bands: list[float], n_thresholds: int,
-                    benchmark) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """Summary and per-band tables. ``benchmark`` computes ODS/OIS/AP from per-image
-    sweep counts (``harness.edge_eval.benchmark``; passed in, reports imports nothing of
-    the harness)."""
+def summarise_edges(results: pd.DataFrame, bands: list[float],
+                    sweep: dict[str, dict]) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Summary and per-band tables. ``sweep`` holds each method's ODS/OIS/AP, computed
+    when the run was made (``edge_summary.json``)."""
     rows, band_rows = [], []
     for m in method_order(results):
         sub = results[results["method"] == m]
@@ -37,8 +36,7 @@ def summarise_edges(results: pd.DataFrame, bands: list[float], n_thresholds: int
         p_b = b[:, 2] / np.maximum(b[:, 3], 1)
         band_rows.append({"method": m, **dict(zip(band_labels(bands), _f(r_b, p_b).round(3),
                                                   strict=True))})
-        counts = [np.asarray(json.loads(x)) for x in sub["sweep"]]
-        bench = benchmark(counts, n_thresholds)
+        bench = sweep.get(m, {"ods": np.nan, "ois": np.nan, "ap": np.nan})
         rows.append({"method": m, "precision": sub["precision"].mean(),
                      "recall": sub["recall"].mean(), "f": sub["f"].mean(),
                      "pratt": sub["pratt"].mean(), "ods": bench["ods"], "ois": bench["ois"],
@@ -87,16 +85,17 @@ def density_versus_range(results: pd.DataFrame, bands) -> tuple[pd.DataFrame, by
     return table, _png(fig)
 
 
-def write_edges_report(run_dir: str | Path, benchmark, *, panel: dict | None = None,
+def write_edges_report(run_dir: str | Path, *, panel: dict | None = None,
                        photos: dict | None = None) -> Path:
     """``edges.md``, ``bands.md``, ``f_vs_range.png``, optional panels, ``report.md``."""
     run = Path(run_dir)
     results = pd.read_csv(run / "results.csv", dtype={"method": str})
     manifest = json.loads((run / "manifest.json").read_text())
-    metrics = manifest["config"].get("metrics", {})
-    bands = metrics.get("range_bands", [2, 4, 6, 10, 16, 40])
-    summary, band_table = summarise_edges(results, bands, int(metrics.get("thresholds", 9)),
-                                          benchmark)
+    metrics = manifest["evaluation"]
+    bands = metrics["range_bands"]
+    sweep_path = run / "edge_summary.json"
+    sweep = json.loads(sweep_path.read_text()) if sweep_path.exists() else {}
+    summary, band_table = summarise_edges(results, bands, sweep)
     write_atomic(run / "edges.md", to_markdown(summary))
     write_atomic(run / "edges.csv", summary.to_csv(index=False))
     write_atomic(run / "bands.md", to_markdown(band_table))
@@ -104,8 +103,8 @@ def write_edges_report(run_dir: str | Path, benchmark, *, panel: dict | None = N
     lines = [f"# {manifest['experiment']}: edges against exact ground truth "
              f"(seed {manifest['seed']})", "",
              f"{results['scene'].nunique()} frames; one-to-one matching within "
-             f"{metrics.get('tolerance_px', 2.0)} px; P, R, F per image averaged; ODS / OIS / "
-             f"AP over {metrics.get('thresholds', 9)} thresholds of the thinned magnitude "
+             f"{metrics['tolerance_px']} px; P, R, F per image averaged; ODS / OIS / "
+             f"AP over {metrics['thresholds']} thresholds of the thinned magnitude "
              "(BSDS protocol).", "", to_markdown(summary), "## F per range band", "",
              to_markdown(band_table), "![F versus range](f_vs_range.png)", ""]
     if panel:
@@ -124,7 +123,7 @@ def write_corners_report(run_dir: str | Path, *, panel: dict | None = None) -> P
     run = Path(run_dir)
     results = pd.read_csv(run / "results.csv", dtype={"method": str})
     manifest = json.loads((run / "manifest.json").read_text())
-    bands = manifest["config"].get("metrics", {}).get("range_bands", [3, 5, 8, 12, 18, 27, 40])
+    bands = manifest["evaluation"]["range_bands"]
     table, png = density_versus_range(results, bands)
     write_atomic(run / "density.md", to_markdown(table))
     write_atomic(run / "density.png", png)

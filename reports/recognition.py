@@ -70,8 +70,9 @@ def write_report(run_dir: str | Path, *, panels: list[dict] | None = None) -> Pa
                   to_markdown(pd.DataFrame({"metric": stereo.index, "value": stereo.values})),
                   ""]
     if manifest.get("failures"):
-        lines += ["## Failed tasks", ""] + [f"- {f['scene']}: {f['error']}"
-                                             for f in manifest["failures"]] + [""]
+        lines += ["## Failures", ""] + [
+            f"- {f['scene'] or f['scene_hash']}{' / ' + f['method'] if f.get('method') else ''}"
+            f": {f['type']}: {f['message']}".splitlines()[0] for f in manifest["failures"]] + [""]
     lines += ["Files: [table1.md](table1.md), [table1.csv](table1.csv), "
               "[table1.tex](table1.tex), [bands.md](bands.md), results.csv, manifest.json.", ""]
     report = run / "report.md"

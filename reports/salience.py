@@ -57,13 +57,13 @@ def write_salience_report(run_dir: str | Path, pairs: dict, *, panel: dict | Non
     run = Path(run_dir)
     results = pd.read_csv(run / "results.csv", dtype={"method": str})
     manifest = json.loads((run / "manifest.json").read_text())
-    bands = manifest["config"].get("metrics", {}).get("range_bands", [4, 8, 15, 30])
+    bands = manifest["evaluation"]["range_bands"]
     table = salience_table(results, pairs, bands)
     write_atomic(run / "salience.md", to_markdown(table))
     write_atomic(run / "salience.csv", table.to_csv(index=False))
     lines = [f"# {manifest['experiment']}: edge salience with range (seed {manifest['seed']})",
              "", f"{len(results)} chains of at least "
-             f"{manifest['config'].get('metrics', {}).get('min_chain', 8)} pixels on "
+             f"{manifest['evaluation']['min_chain']} pixels on "
              f"{results['scene'].nunique()} frames; {int(results['object'].sum())} on object "
              "boundaries, the rest on terrain texture. Average precision of ranking object "
              "chains first (higher is better; `(chance)` is a random ranking).", "",

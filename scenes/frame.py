@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -17,6 +16,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rangescale.camera import PinholeCamera, StereoRig
+from scenes.store import atomic_write, atomic_write_bytes, atomic_write_text
+
+__all__ = ["ARRAYS", "Frame", "FrameFormatError", "atomic_write_bytes", "atomic_write_text",
+           "load_frame", "save_frame", "with_derived"]
 
 #: Arrays every frame carries, with their dtypes.
 ARRAYS = {
@@ -66,36 +69,24 @@ class Frame:
         return self.instance == object_id
 
 
-def _atomic_write(path: Path, write) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            write(fh)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+class FrameFormatError(ValueError):
+    """A stored frame is incomplete, damaged, or not the frame that was asked for."""
 
 
-def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
-    """Write ``data`` to ``path`` via a temporary file and a rename."""
-    _atomic_write(Path(path), lambda fh: fh.write(data))
+def save_frame(frame: Frame, path: str | os.PathLike, *, key: str | None = None) -> Path:
+    """Write ``frame`` as ``path.npz`` and ``path.json`` (``path`` without suffix).
 
-
-def atomic_write_text(path: str | os.PathLike, text: str) -> None:
-    """Write ``text`` to ``path`` via a temporary file and a rename."""
-    atomic_write_bytes(path, text.encode())
-
-
-def save_frame(frame: Frame, path: str | os.PathLike) -> Path:
-    """Write ``frame`` as ``path.npz`` and ``path.json`` (``path`` without suffix)."""
+    ``key``, when given, is stored in the JSON so that a reader can check that the entry
+    is the one it asked for (see :func:`load_frame`).
+    """
     base = Path(path)
     base = base.with_suffix("") if base.suffix in (".npz", ".json") else base
     meta = {"spec": frame.spec, "rig": frame.rig, "records": frame.records}
+    if key is not None:
+        meta["key"] = key
     # The arrays first: a .json beside a frame means the frame is complete.
     stored = {k: v for k, v in frame.arrays.items() if k not in DERIVED}
-    _atomic_write(base.with_suffix(".npz"), lambda fh: _savez(fh, stored))
+    atomic_write(base.with_suffix(".npz"), lambda fh: _savez(fh, stored))
     atomic_write_text(base.with_suffix(".json"), json.dumps(meta, indent=1, sort_keys=True))
     return base
 
@@ -131,16 +122,56 @@ def with_derived(arrays: dict[str, NDArray], rig: dict) -> dict[str, NDArray]:
     return out
 
 
-def load_frame(path: str | os.PathLike) -> Frame:
-    """Read a frame written by :func:`save_frame`."""
+def load_frame(path: str | os.PathLike, *, expect_key: str | None = None,
+               expect_spec: dict | None = None) -> Frame:
+    """Read and check a frame written by :func:`save_frame`.
+
+    Every array is read in full and checked against :data:`ARRAYS` (present, dtype, and
+    the rig's (height, width) shape). With ``expect_key`` the stored key must equal it;
+    with ``expect_spec`` the stored spec must equal it.
+
+    Raises
+    ------
+    FileNotFoundError
+        When either file is missing.
+    FrameFormatError
+        When the entry is damaged or is another frame; decompression errors of a
+        damaged ``.npz`` (``zipfile.BadZipFile``, ``zlib.error``, ``EOFError``) pass
+        through unchanged.
+    """
     base = Path(path)
     base = base.with_suffix("") if base.suffix in (".npz", ".json") else base
     if not base.with_suffix(".json").exists() or not base.with_suffix(".npz").exists():
         raise FileNotFoundError(f"no frame at {base} (expected {base.name}.npz and .json)")
-    meta = json.loads(base.with_suffix(".json").read_text())
-    with np.load(base.with_suffix(".npz")) as data:
-        arrays = with_derived({k: data[k] for k in data.files}, meta["rig"])
-    missing = set(ARRAYS) - set(arrays)
-    if missing:
-        raise ValueError(f"frame {base} lacks arrays {sorted(missing)}")
-    return Frame(arrays, meta["spec"], meta["rig"], meta["records"])
+    try:
+        meta = json.loads(base.with_suffix(".json").read_text())
+    except json.JSONDecodeError as exc:
+        raise FrameFormatError(f"frame {base}: unreadable JSON ({exc})") from None
+    if not isinstance(meta, dict) or not {"spec", "rig", "records"} <= set(meta):
+        raise FrameFormatError(f"frame {base}: JSON lacks spec, rig or records")
+    if expect_key is not None and meta.get("key") != expect_key:
+        raise FrameFormatError(f"frame {base}: stored key {meta.get('key')!r} is not "
+                               f"{expect_key!r}")
+    if expect_spec is not None and _canonical(meta["spec"]) != _canonical(expect_spec):
+        raise FrameFormatError(f"frame {base}: stored spec is another scene's")
+    with np.load(base.with_suffix(".npz"), allow_pickle=False) as data:
+        stored = {k: data[k] for k in data.files}
+    _check_arrays(base, stored, meta["rig"])
+    return Frame(with_derived(stored, meta["rig"]), meta["spec"], meta["rig"], meta["records"])
+
+
+def _canonical(data: dict) -> str:
+    return json.dumps(data, sort_keys=True, separators=(",", ":"))
+
+
+def _check_arrays(base: Path, arrays: dict[str, NDArray], rig: dict) -> None:
+    shape = (int(rig["height"]), int(rig["width"]))
+    for name, dtype in ARRAYS.items():
+        if name in DERIVED:
+            continue
+        a = arrays.get(name)
+        if a is None:
+            raise FrameFormatError(f"frame {base} lacks the array {name!r}")
+        if a.dtype != dtype or a.shape[:2] != shape:
+            raise FrameFormatError(f"frame {base}: array {name!r} is {a.dtype} {a.shape}, "
+                                   f"expected {np.dtype(dtype)} {shape}")

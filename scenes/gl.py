@@ -16,6 +16,12 @@ import numpy as np
 #: Platform used when the user has not chosen one (software rendering, no display, no GPU).
 DEFAULT_PLATFORM = "osmesa"
 
+if not hasattr(np, "infty"):
+    # pyrender 0.1.45 uses the alias numpy 2 removed. Defined on import of this module,
+    # before anything can import pyrender, and with setattr and a string name, so that no
+    # linter (NPY201) can rewrite it into a no-op.
+    setattr(np, "infty", np.inf)  # noqa: B010
+
 
 class RenderUnavailable(RuntimeError):
     """Off-screen rendering cannot be set up; the message says what is missing and the fix."""
@@ -26,13 +32,9 @@ def load_pyrender() -> ModuleType:
 
     ``PYOPENGL_PLATFORM`` defaults to ``"osmesa"``; a value the user already set (for
     example ``egl`` on a GPU machine) is honoured. pyrender 0.1.45 still refers to
-    ``np.infty``, removed in numpy 2, so the alias is defined first.
+    ``np.infty``, removed in numpy 2: the alias is defined when this module is imported.
     """
     os.environ.setdefault("PYOPENGL_PLATFORM", DEFAULT_PLATFORM)
-    if not hasattr(np, "infty"):
-        # pyrender 0.1.45 uses the alias numpy 2 removed. setattr with a string name, so
-        # that no linter (NPY201) rewrites it into a no-op.
-        setattr(np, "infty", np.inf)  # noqa: B010
     import pyrender
 
     return pyrender

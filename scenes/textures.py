@@ -1,7 +1,9 @@
 """Procedural albedo textures with detail at a fixed *world* scale, tileable.
 
 Textures are periodic (so a REPEAT-wrapped tile has no seam, which would be a ruler-straight
-artificial edge) and cached per process: they depend only on their arguments.
+artificial edge) and cached per process: they depend only on their arguments. The gravel,
+which takes seconds to draw, is also memoised on disk under a key that follows this
+module's source and the numpy and OpenCV versions (:func:`scenes.fingerprint.texture_fingerprint`).
 """
 
 from __future__ import annotations
@@ -11,6 +13,9 @@ from functools import lru_cache
 import cv2
 import numpy as np
 from numpy.typing import NDArray
+
+from scenes.fingerprint import texture_fingerprint
+from scenes.store import cached_array
 
 #: World size of one gravel texel in metres (5 mm: a 1 cm pebble is two texels).
 GRAVEL_TEXEL_M = 0.005
@@ -44,14 +49,8 @@ def gravel_texture(variant: int, size: int = int(GRAVEL_TILE_M / GRAVEL_TEXEL_M)
     pebbles cover earlier ones), each with a darker rim where it meets the ground. Drawing
     takes seconds, so the result is also kept in the on-disk cache.
     """
-    from scenes.cache import cached_array
-
-    return cached_array(f"gravel-v{TEXTURE_VERSION}-{variant}-{size}",
-                        lambda: _draw_gravel(variant, size))
-
-
-#: Bumped when the texture generators change (part of the on-disk cache name).
-TEXTURE_VERSION = 1
+    return cached_array(f"gravel-{variant}-{size}", lambda: _draw_gravel(variant, size),
+                        fingerprint=texture_fingerprint())
 
 
 def _draw_gravel(variant: int, size: int) -> NDArray:

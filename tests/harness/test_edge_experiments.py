@@ -6,21 +6,32 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from harness.reporting import photograph_panel, report_run
+from harness.reporting import report_run
 from harness.runner import run_experiment
-from harness.tasks import ground_area_per_pixel
+from harness.tasks import _photograph_figures, ground_area_per_pixel
 from scenes.render import render
 
 
-def test_dotplane_ci_runs_and_reports(tmp_path):
+def test_dotplane_ci_runs_and_reports(tmp_path, frame_cache_root):
     run = run_experiment("dotplane-ci", out=tmp_path / "run", workers=1,
-                         cache_root=tmp_path / "cache", quiet=True)
+                         cache_root=frame_cache_root, quiet=True)
     results = pd.read_csv(run / "results.csv", dtype={"method": str})
     assert set(results["method"]) >= {"1.0", "2.0", "4.0", "variable", "lindeberg", "sobel"}
     assert results["f"].between(0, 1).all() and (results["f"] > 0.2).all()
     sweep = np.asarray(json.loads(results["sweep"].iloc[0]))
     assert sweep.shape == (9, 4)
     assert (np.diff(sweep[:, 3]) <= 0).all()  # fewer predictions at higher thresholds
+    # Scale matters on the dot plane: sigma 4 blurs the far dots away, not the near ones.
+    far, near = [], []
+    for x in results.loc[results["method"] == "4.0", "bands"]:
+        b = np.asarray(json.loads(x), float)
+        near.append(b[0])
+        far.append(b[-1])
+    def f(c):
+        c = np.sum(c, axis=0)
+        r, p = c[0] / max(c[1], 1), c[2] / max(c[3], 1)
+        return 2 * r * p / (r + p) if r + p else 0.0
+    assert f(far) < f(near), (f(far), f(near))
     report = report_run(run)
     text = report.read_text()
     assert "ods" in text and "F per range band" in text
@@ -28,9 +39,9 @@ def test_dotplane_ci_runs_and_reports(tmp_path):
         assert (run / name).stat().st_size > 0
 
 
-def test_corners_ci_runs_and_reports(tmp_path):
+def test_corners_ci_runs_and_reports(tmp_path, frame_cache_root):
     run = run_experiment("corners-ci", out=tmp_path / "run", workers=1,
-                         cache_root=tmp_path / "cache", quiet=True)
+                         cache_root=frame_cache_root, quiet=True)
     results = pd.read_csv(run / "results.csv", dtype={"method": str})
     assert (results["corners"] > 0).all()
     text = report_run(run).read_text()
@@ -57,17 +68,24 @@ def test_ground_area_is_the_footprint_of_flat_ground():
         assert abs(area[v, u] - exact) <= 0.02 * exact, (v, u, area[v, u], exact)
 
 
-def test_photograph_panel_has_every_method():
-    panel = photograph_panel()
-    assert len(panel["images"]) == 3 and len(panel["images"][0]) == 5
-    assert all(im.any() for row in panel["images"] for im in row[1:])
+def test_photograph_figures_have_every_method_and_fewer_edges_when_smoother():
+    import cv2
+
+    figs = _photograph_figures()
+    assert len(figs) == 3 * 5
+    for name in ("camera", "astronaut", "coffee"):
+        counts = [int((cv2.imdecode(np.frombuffer(figs[f"photographs/{name}/sigma {s}.png"],
+                                                  np.uint8), 0) > 0).sum())
+                  for s in (1.0, 2.0, 4.0)]
+        # More smoothing, fewer edge pixels (a bound on each photograph, not a snapshot).
+        assert counts[0] > counts[1] > counts[2] > 0, (name, counts)
 
 
 
 
-def test_salience_ci_runs_and_reports(tmp_path):
+def test_salience_ci_runs_and_reports(tmp_path, frame_cache_root):
     run = run_experiment("salience-ci", out=tmp_path / "run", workers=1,
-                         cache_root=tmp_path / "cache", quiet=True)
+                         cache_root=frame_cache_root, quiet=True)
     results = pd.read_csv(run / "results.csv", dtype={"method": str})
     assert results["object"].any() and (~results["object"]).any()
     text = report_run(run).read_text()
@@ -82,10 +100,10 @@ def test_average_precision_hand_computed():
     assert np.isnan(average_precision([1, 2], [False, False]))
 
 
-def test_holes_ci_runs_reuses_frames_and_reports(tmp_path):
+def test_holes_ci_runs_reuses_frames_and_reports(tmp_path, frame_cache_root):
     import scenes.render as render_mod
 
-    cache = tmp_path / "cache"
+    cache = frame_cache_root
     run = run_experiment("holes-ci", out=tmp_path / "a", workers=1, cache_root=cache,
                          quiet=True)
     before = render_mod.RENDER_COUNT

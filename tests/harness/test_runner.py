@@ -77,7 +77,7 @@ def test_a_failing_task_is_recorded_and_the_others_kept(tiny, tmp_path, monkeypa
     real = runner.TASKS["recognition"]
 
     def flaky(job):
-        if job[2]["name"].endswith("/01"):
+        if job.spec.name.endswith("/01"):
             raise ValueError("boom on purpose")
         return real(job)
 
@@ -86,7 +86,10 @@ def test_a_failing_task_is_recorded_and_the_others_kept(tiny, tmp_path, monkeypa
         run_experiment(str(path), out=tmp_path / "flaky", workers=1, cache_root=cache,
                        quiet=True)
     manifest = json.loads((tmp_path / "flaky" / "manifest.json").read_text())
-    assert manifest["failures"][0]["error"] == "ValueError: boom on purpose"
+    f = manifest["failures"][0]
+    assert (f["type"], f["message"], f["scene"]) == ("ValueError", "boom on purpose", "table1/01")
+    assert "boom on purpose" in f["traceback"]  # the last frames of the traceback are kept
+    assert manifest["tasks"]["failed"] == [f["scene_hash"]]
     results = pd.read_csv(tmp_path / "flaky" / "results.csv")
     assert results["scene"].nunique() == 2
 

@@ -9,9 +9,9 @@ from harness.runner import run_experiment
 BASELINE = Path(__file__).parents[2] / "harness" / "baselines" / "table1-ci.json"
 
 
-def test_table1_ci_matches_baseline_and_reports(tmp_path):
+def test_table1_ci_matches_baseline_and_reports(tmp_path, frame_cache_root):
     run = run_experiment("table1-ci", out=tmp_path / "run", workers=2,
-                         cache_root=tmp_path / "cache", quiet=True)
+                         cache_root=frame_cache_root, quiet=True)
     ok, lines = check(run, BASELINE)
     assert ok, "\n".join(lines)
     report = report_run(run)

@@ -1,0 +1,110 @@
+"""The detector protocol, and the paper's methods written to it.
+
+A detector is any callable ``detect(image, range_m, *, fx, **params)``:
+
+- ``image``: the left image, (H, W) float32 in [0, 1];
+- ``range_m``: (H, W) float32 range in metres (distance along the ray), holes filled;
+- ``fx``: the focal length in pixels;
+- ``params``: the detector's own keyword arguments.
+
+It returns an :class:`rangescale.EdgeResult` (recognition needs its ``orientation`` and
+``magnitude``); an edge-only detector may return a bare (H, W) bool edge map instead,
+which edge-quality experiments accept. :class:`Detector` states this as a
+``typing.Protocol``. The built-in methods below follow it exactly, so a harness measures
+a user's detector the same way as the paper's.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from rangescale._validate import positive
+from rangescale.baselines import baseline_edges
+from rangescale.edges import HIGH_QUANTILE, LOW_RATIO, EdgeResult, detect_edges
+from rangescale.lindeberg import lindeberg_scale
+from rangescale.scale import ScaleBank, scale_from_range
+
+#: The paper's smoothing scale as a fraction of the sought object's diameter:
+#: ``K = fx * SIZE_FRACTION * D`` (section 4: K from the known object size).
+SIZE_FRACTION = 0.25
+
+
+@runtime_checkable
+class Detector(Protocol):
+    """``detect(image, range_m, *, fx, **params) -> EdgeResult | (H, W) bool array``."""
+
+    def __call__(self, image: NDArray[np.float32], range_m: NDArray[np.float32], *,
+                 fx: float, **params) -> EdgeResult | NDArray[np.bool_]: ...
+
+
+def _bank(bank: ScaleBank | None) -> ScaleBank:
+    if bank is not None and not isinstance(bank, ScaleBank):
+        raise TypeError(f"`bank` must be a ScaleBank, got {type(bank).__name__}")
+    return bank or ScaleBank()
+
+
+def constant_scale(image, range_m, *, fx: float, sigma: float, bank: ScaleBank | None = None,
+                   high_quantile: float = HIGH_QUANTILE,
+                   low_ratio: float = LOW_RATIO) -> EdgeResult:
+    """Canny at one constant ``sigma`` (pixels); range is not used."""
+    return detect_edges(image, positive(sigma, "sigma"), bank=_bank(bank),
+                        high_quantile=high_quantile, low_ratio=low_ratio)
+
+
+def variable_scale(image, range_m, *, fx: float, diameter: float,
+                   size_fraction: float = SIZE_FRACTION, bank: ScaleBank | None = None,
+                   high_quantile: float = HIGH_QUANTILE,
+                   low_ratio: float = LOW_RATIO) -> EdgeResult:
+    """Olson's method: Canny at ``sigma = K / R`` with ``K = fx * size_fraction * diameter``.
+
+    ``diameter`` is the sought object's diameter in metres; sigma is clamped to the bank.
+    """
+    K = positive(fx, "fx") * positive(size_fraction, "size_fraction") * positive(
+        diameter, "diameter")
+    bank = _bank(bank)
+    scale = scale_from_range(range_m, K, bank=bank)
+    return detect_edges(image, scale.sigma, bank=bank, high_quantile=high_quantile,
+                        low_ratio=low_ratio)
+
+
+def lindeberg(image, range_m, *, fx: float, bank: ScaleBank | None = None,
+              high_quantile: float = HIGH_QUANTILE, low_ratio: float = LOW_RATIO) -> EdgeResult:
+    """Lindeberg's scale selection (from the image alone, range unused), then Canny."""
+    bank = _bank(bank)
+    return detect_edges(image, lindeberg_scale(image, bank=bank), bank=bank,
+                        high_quantile=high_quantile, low_ratio=low_ratio)
+
+
+def classical(image, range_m, *, fx: float, operator: str = "sobel",
+              quantile: float = 0.9) -> NDArray[np.bool_]:
+    """A classical operator's binary edges (:func:`rangescale.baseline_edges`); edges only."""
+    return baseline_edges(image, operator, quantile=quantile)
+
+
+def check_output(result: object, shape: tuple[int, int], *, need_gradients: bool,
+                 name: str = "detector") -> EdgeResult | NDArray[np.bool_]:
+    """Return a detector's ``result`` if it keeps the protocol, else raise ``TypeError``.
+
+    ``need_gradients``: only an :class:`EdgeResult` will do (recognition); otherwise a
+    (H, W) bool array is accepted too.
+    """
+    if isinstance(result, EdgeResult):
+        for field in ("edges", "magnitude", "gx", "gy"):
+            a = np.asarray(getattr(result, field))
+            if a.shape != shape:
+                raise TypeError(f"{name} returned an EdgeResult whose `{field}` has shape "
+                                f"{a.shape}, expected {shape}")
+        return result
+    if need_gradients:
+        raise TypeError(f"{name} returned {type(result).__name__}; recognition needs a "
+                        "rangescale.EdgeResult (orientation and magnitude)")
+    a = np.asarray(result) if isinstance(result, np.ndarray) else None
+    if a is None or a.dtype != np.bool_ or a.shape != shape:
+        what = (f"an array of {a.dtype} {a.shape}" if a is not None
+                else type(result).__name__)
+        raise TypeError(f"{name} returned {what}; expected a rangescale.EdgeResult or a "
+                        f"bool edge map of shape {shape}")
+    return a
