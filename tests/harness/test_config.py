@@ -1,0 +1,494 @@
+"""Experiment files: complete validation at load (paths and values in the messages),
+``[evaluation]``, confined includes, seeds, pickling and the config hash. Nothing renders."""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import json
+import math
+import pickle
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from harness import config as C
+from harness.config import (
+    RANGE_BANDS,
+    Evaluation,
+    experiment_from_dict,
+    load_experiment,
+    parse_seeds,
+    read_experiment_dict,
+    shipped_experiments,
+)
+from harness.pipeline import Method, PipelineConfig
+from rangescale import ScaleBank
+from rangescale.ordnance import Cues
+from scenes.families import family_specs
+
+# --- a small TOML writer (the standard library only reads TOML) ---------------------------
+
+def _value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int | float):
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, list):
+        return "[" + ", ".join(map(_value, v)) + "]"
+    return "{" + ", ".join(f"{json.dumps(k)} = {_value(x)}" for k, x in v.items()) + "}"
+
+
+def _is_array_of_tables(v) -> bool:
+    return isinstance(v, list) and bool(v) and all(isinstance(x, dict) for x in v)
+
+
+def dumps(data: dict) -> str:
+    lines = [f"{json.dumps(k)} = {_value(v)}" for k, v in data.items()
+             if not isinstance(v, dict) and not _is_array_of_tables(v)]
+    for k, v in data.items():
+        rows = [v] if isinstance(v, dict) else v if _is_array_of_tables(v) else []
+        for row in rows:
+            lines.append(f"[{json.dumps(k)}]" if isinstance(v, dict) else f"[[{json.dumps(k)}]]")
+            lines += [f"{json.dumps(kk)} = {_value(vv)}" for kk, vv in row.items()]
+    return "\n".join(lines) + "\n"
+
+
+@pytest.fixture(scope="module")
+def table1() -> dict:
+    return read_experiment_dict("table1")
+
+
+def write(tmp_path: Path, data: dict, name: str = "exp.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(dumps(data))
+    return path
+
+
+def test_writer_round_trips(table1):
+    assert tomllib.loads(dumps(table1)) == table1
+
+
+# --- shipped experiments ------------------------------------------------------------------
+
+@pytest.mark.parametrize("name", shipped_experiments())
+def test_every_shipped_experiment_loads(name):
+    exp = load_experiment(name)
+    assert exp.name == name
+    assert isinstance(exp.pipeline, PipelineConfig) and isinstance(exp.evaluation, Evaluation)
+    assert exp.methods and all(isinstance(m, Method) for m in exp.methods)
+    assert set(exp.metrics.values()) <= {"lower", "higher"} and exp.metrics
+    # [metrics] holds directions only; the parameters moved to [evaluation].
+    assert not set(exp.raw.get("metrics", {})) & {f.name for f in dataclasses.fields(Evaluation)}
+    assert exp.seeds == (0,) and exp.seed == 0
+    assert exp.pipeline.cues.length >= exp.pipeline.cues.diameter > 0
+
+
+def test_shipped_evaluation_values_kept():
+    """The values moved from [metrics] to [evaluation] unchanged."""
+    dot = load_experiment("dotplane").evaluation
+    assert (dot.tolerance_px, dot.thresholds, dot.range_bands) == (2.0, 9, (2, 4, 6, 10, 16, 40))
+    corners = load_experiment("corners").evaluation
+    assert corners.q_min == 0.5 and corners.range_bands == (3, 5, 8, 12, 18, 27, 40)
+    sal = load_experiment("salience-ci").evaluation
+    assert sal.min_chain == 8 and sal.range_bands == (4, 8, 15, 30)
+    holes = load_experiment("holes").evaluation
+    assert holes.hole_models == ("dropout", "blobs", "texture", "occlusion", "margin")
+    assert holes.fractions == (0.0, 0.1, 0.2, 0.3, 0.45, 0.6)
+    assert holes.fills == ("nearest", "inpaint", "diffusion", "none")
+    assert holes.matcher_holes is True and holes.tolerance_px == 2.0
+    assert load_experiment("holes-ci").evaluation.fractions == (0.0, 0.3)  # overridden
+    assert load_experiment("table1").evaluation.range_bands == RANGE_BANDS["recognition"]
+
+
+def test_objects_built_from_the_file(table1, tmp_path):
+    exp = load_experiment("table1")
+    assert exp.pipeline.bank == ScaleBank(1.0, 3, 2.0)
+    assert exp.pipeline.cues == Cues(length=1.9, diameter=0.23)
+    assert exp.methods[3] == Method("all", union=("1.0", "2.0", "4.0"))
+    data = copy.deepcopy(table1)
+    data["methods"] = [{"name": "2", "sigma": 2},
+                       {"name": "mine", "detector": "mypkg.edges:detect",
+                        "params": {"b": 1, "a": [1, 2], "c": "x"}}]
+    data["pipeline"]["matcher"] = "rangescale"
+    data["cues"]["width_tolerance"] = [0.4, 1.6]
+    exp = load_experiment(write(tmp_path, data))
+    assert exp.methods[0].sigma == 2.0 and isinstance(exp.methods[0].sigma, float)
+    assert exp.methods[1].params == (("a", (1, 2)), ("b", 1), ("c", "x"))
+    assert exp.pipeline.cues.width_tolerance == (0.4, 1.6)
+
+
+def test_schema_covers_the_dataclasses():
+    """Every field of the objects built is a key of its table: nothing is left unsettable."""
+    def names(cls):
+        return {f.name for f in dataclasses.fields(cls)}
+
+    assert set(C._Cues.model_fields) == names(Cues)
+    assert set(C._Bank.model_fields) == names(ScaleBank)
+    assert names(PipelineConfig) - {"cues"} <= set(C._Pipeline.model_fields)
+    assert set(C._Evaluation.model_fields) == names(Evaluation)
+
+
+# --- bad input: each raises ValueError naming the key's path and the value ----------------
+
+def _set(path: str, value):
+    def apply(d: dict) -> None:
+        *head, last = path.split(".")
+        for part in head:
+            d = d[int(part)] if isinstance(d, list) else d.setdefault(part, {})
+        if isinstance(d, list):
+            d[int(last)] = value
+        else:
+            d[last] = value
+    return apply
+
+
+def _drop(path: str):
+    def apply(d: dict) -> None:
+        *head, last = path.split(".")
+        for part in head:
+            d = d[int(part)] if isinstance(d, list) else d[part]
+        del d[last]
+    return apply
+
+
+def _add_method(**method):
+    return lambda d: d["methods"].append(method)
+
+
+def _both(*changes):
+    def apply(d: dict) -> None:
+        for change in changes:
+            change(d)
+    return apply
+
+
+BAD = [
+    ("scenes.cout", _set("scenes.cout", 2), "[scenes].cout", "did you mean 'count'?"),
+    ("count float", _set("scenes.count", 2.7), "[scenes].count", "2.7"),
+    ("count zero", _set("scenes.count", 0), "[scenes].count", "got 0"),
+    ("count bool", _set("scenes.count", True), "[scenes].count", "True"),
+    ("counts vs family", _set("scenes.count", [1, 2]), "[scenes]", "2 counts"),
+    ("family", _set("scenes.family", "tabel1"), "[scenes].family", "did you mean 'table1'"),
+    ("families empty", _set("scenes.family", []), "[scenes].family", "[]"),
+    ("seed negative", _set("scenes.seed", -1), "[scenes].seed", "-1"),
+    ("seed string", _set("scenes.seed", "0"), "[scenes].seed", "'0'"),
+    ("seeds bad", _both(_drop("scenes.seed"), _set("scenes.seeds", "0-x")),
+     "[scenes].seeds", "'0-x'"),
+    ("seed and seeds", _set("scenes.seeds", [1, 2]), "[scenes]", "not both"),
+    ("max_disparity str", _set("pipeline.max_disparity", "128"), "[pipeline].max_disparity",
+     "'128'"),
+    ("max_disparity 0", _set("pipeline.max_disparity", 0), "[pipeline].max_disparity", "got 0"),
+    ("window even", _set("pipeline.stereo_window", 8), "[pipeline].stereo_window", "8"),
+    ("window small", _set("pipeline.stereo_window", 1), "[pipeline].stereo_window", "got 1"),
+    ("window float", _set("pipeline.stereo_window", 7.0), "[pipeline].stereo_window", "7.0"),
+    ("fill", _set("pipeline.fill", "nearst"), "[pipeline].fill", "did you mean 'nearest'"),
+    ("fill plug-in", _set("pipeline.fill", "my fill:x"), "[pipeline].fill", "'my fill:x'"),
+    ("matcher", _set("pipeline.matcher", "sgbm"), "[pipeline].matcher", "'sgbm'"),
+    ("matcher syntax", _set("pipeline.matcher", "pkg.stereo:"), "[pipeline].matcher",
+     "'pkg.stereo:'"),
+    ("range source", _set("pipeline.range_source", "stero"), "[pipeline].range_source",
+     "'stero'"),
+    ("quantile 1", _set("pipeline.high_quantile", 1.0), "[pipeline].high_quantile", "1.0"),
+    ("quantile 0", _set("pipeline.high_quantile", 0), "[pipeline].high_quantile", "got 0"),
+    ("low ratio", _set("pipeline.low_ratio", 1.5), "[pipeline].low_ratio", "1.5"),
+    ("size fraction", _set("pipeline.size_fraction", 0.0), "[pipeline].size_fraction", "0.0"),
+    ("nan fraction", _set("pipeline.size_fraction", math.nan), "[pipeline].size_fraction",
+     "nan"),
+    ("sigma0", _set("pipeline.bank.sigma0", 0), "[pipeline.bank].sigma0", "got 0"),
+    ("levels float", _set("pipeline.bank.levels", 3.0), "[pipeline.bank].levels", "3.0"),
+    ("levels 2", _set("pipeline.bank.levels", 2), "[pipeline.bank].levels", "got 2"),
+    ("ratio", _set("pipeline.bank.ratio", 1), "[pipeline.bank].ratio", "got 1"),
+    ("bank key", _set("pipeline.bank.sigma_0", 1.0), "[pipeline.bank].sigma_0",
+     "did you mean 'sigma0'"),
+    ("pipeline not table", _set("pipeline", 3), "pipeline", "got 3"),
+    ("cues length missing", _drop("cues.length"), "[cues].length", "missing"),
+    ("cues missing", _drop("cues"), "cues", "missing"),
+    ("diameter", _set("cues.diameter", -0.2), "[cues].diameter", "-0.2"),
+    ("length < diameter", _set("cues.length", 0.1), "[cues]", "0.1"),
+    ("width tolerance", _set("cues.width_tolerance", [1.5, 0.5]), "[cues].width_tolerance",
+     "[1.5, 0.5]"),
+    ("interior edges", _set("cues.max_interior_edges", 1.5), "[cues].max_interior_edges",
+     "1.5"),
+    ("cues key", _set("cues.lenght", 2.0), "[cues].lenght", "did you mean 'length'"),
+    ("sigma name", _set("methods.2.sigma", "varible"), "[[methods]][2].sigma",
+     "did you mean 'variable'"),
+    ("sigma zero", _set("methods.2.sigma", 0), "[[methods]][2].sigma", "got 0"),
+    ("sigma bool", _set("methods.2.sigma", True), "[[methods]][2].sigma", "True"),
+    ("two kinds", _set("methods.2.baseline", "sobel"), "[[methods]][2]", "sigma and baseline"),
+    ("no kind", _drop("methods.2.sigma"), "[[methods]][2]", "got none"),
+    ("union unknown", _set("methods.3.union", ["1.0", "5.0"]), "[[methods]][3].union",
+     "'5.0'"),
+    ("union empty", _set("methods.3.union", []), "[[methods]][3].union", "[]"),
+    ("union twice", _set("methods.3.union", ["1.0", "1.0"]), "[[methods]][3].union",
+     "'1.0' twice"),
+    ("union of union", _add_method(name="all2", union=["all", "1.0"]),
+     "[[methods]][9].union", "'all', which is itself a union"),
+    ("union in edges", _set("kind", "edges"), "[[methods]][3].union", "'edges'"),
+    ("duplicate name", _set("methods.5.name", "variable"), "[[methods]][5].name",
+     "'variable' (also [[methods]][4])"),
+    ("empty name", _set("methods.1.name", ""), "[[methods]][1].name", "''"),
+    ("detector syntax", _add_method(name="p", detector="nocolon"),
+     "[[methods]][9].detector", "'nocolon'"),
+    ("params nested", _add_method(name="p", detector="a.b:c", params={"x": {"y": 1}}),
+     "[[methods]][9].params", "{'y': 1}"),
+    ("params without detector", _add_method(name="p", sigma=1.0, params={"x": 1}),
+     "[[methods]][9]", "`params`"),
+    ("baseline name", _add_method(name="b", baseline="sobol"), "[[methods]][9].baseline",
+     "did you mean 'sobel'"),
+    ("baseline in recognition", _add_method(name="b", baseline="sobel"),
+     "[[methods]][9].baseline", "'recognition'"),
+    ("method key", _set("methods.0.nmae", "x"), "[[methods]][0].nmae", "did you mean 'name'"),
+    ("no methods", _set("methods", []), "methods", "[]"),
+    ("name escape", _set("name", "../evil"), "name", "'../evil'"),
+    ("name slash", _set("name", "runs/x"), "name", "'runs/x'"),
+    ("name dots", _set("name", "a..b"), "name", "'a..b'"),
+    ("name hidden", _set("name", ".x"), "name", "'.x'"),
+    ("top-level key", _set("nmae", "x"), "nmae", "did you mean 'name'"),
+    ("kind", _set("kind", "recog"), "kind", "'recog'"),
+    ("version", _set("version", 1.5), "version", "1.5"),
+    ("metric parameter", _set("metrics.tolerance_px", 2.0), "[metrics].tolerance_px",
+     "[evaluation]"),
+    ("old matcher key", _set("metrics.matcher", True), "[metrics].matcher", "matcher_holes"),
+    ("direction", _set("metrics.fp", "lowr"), "[metrics].fp", "'lowr'"),
+    ("evaluation rename", _set("evaluation.matcher", True), "[evaluation].matcher",
+     "matcher_holes"),
+    ("bands order", _set("evaluation.range_bands", [5, 4]), "[evaluation].range_bands",
+     "[5.0, 4.0]"),
+    ("bands one", _set("evaluation.range_bands", [5]), "[evaluation].range_bands", "[5.0]"),
+    ("bands zero", _set("evaluation.range_bands", [0, 4]), "[evaluation].range_bands[0]",
+     "got 0"),
+    ("thresholds", _set("evaluation.thresholds", 9.5), "[evaluation].thresholds", "9.5"),
+    ("tolerance", _set("evaluation.tolerance_px", -2.0), "[evaluation].tolerance_px", "-2.0"),
+    ("fills", _set("evaluation.fills", ["nearest", "zzz"]), "[evaluation].fills", "'zzz'"),
+    ("fractions", _set("evaluation.fractions", [0.1, 1.5]), "[evaluation].fractions[1]",
+     "1.5"),
+    ("hole models", _set("evaluation.hole_models", ["drop"]), "[evaluation].hole_models",
+     "did you mean 'dropout'"),
+    ("matcher_holes", _set("evaluation.matcher_holes", 1), "[evaluation].matcher_holes",
+     "got 1"),
+    ("q_min", _set("evaluation.q_min", 1.5), "[evaluation].q_min", "1.5"),
+    ("min_chain", _set("evaluation.min_chain", 0), "[evaluation].min_chain", "got 0"),
+]
+
+
+@pytest.mark.parametrize(("change", "where", "what"), [b[1:] for b in BAD],
+                         ids=[b[0] for b in BAD])
+def test_bad_input_names_the_key_and_the_value(table1, tmp_path, change, where, what):
+    data = copy.deepcopy(table1)
+    change(data)
+    path = write(tmp_path, data)
+    with pytest.raises(ValueError) as info:
+        load_experiment(path)
+    message = str(info.value)
+    assert len(message.splitlines()) == 1, message
+    assert message.startswith(f"{path}: {where}: "), message
+    assert what in message, message
+
+
+def test_every_error_reported_at_once(table1):
+    data = copy.deepcopy(table1)
+    data["scenes"]["cout"] = 2
+    data["pipeline"]["max_disparity"] = "128"
+    data["methods"][0]["sigma"] = -1.0
+    with pytest.raises(ValueError) as info:
+        experiment_from_dict(data, source="mine")
+    lines = str(info.value).splitlines()
+    assert len(lines) == 3 and all(line.startswith("mine: ") for line in lines)
+    assert {line.split(": ")[1] for line in lines} == {
+        "[scenes].cout", "[pipeline].max_disparity", "[[methods]][0].sigma"}
+
+
+def test_unknown_key_without_a_close_name_lists_the_known_ones(table1):
+    data = copy.deepcopy(table1)
+    data["scenes"]["zzzz"] = 1
+    with pytest.raises(ValueError, match=r"\[scenes\]\.zzzz: unknown key; known keys: "
+                                         r"\['family', 'count', 'seed', 'seeds'\]"):
+        experiment_from_dict(data)
+
+
+def test_invalid_toml_is_one_line(tmp_path):
+    path = tmp_path / "broken.toml"
+    path.write_text('name = "x"\n[scenes\n')
+    with pytest.raises(ValueError, match="invalid TOML") as info:
+        load_experiment(path)
+    assert len(str(info.value).splitlines()) == 1
+
+
+def test_evaluation_checks_in_code_too():
+    assert Evaluation(range_bands=[1, 2]).range_bands == (1.0, 2.0)
+    with pytest.raises(ValueError, match=r"\[evaluation\]\.range_bands: .*\[2\.0, 1\.0\]"):
+        Evaluation(range_bands=(2, 1))
+    with pytest.raises(ValueError, match=r"\[evaluation\]\.thresholds"):
+        Evaluation.for_kind("edges", thresholds=0)
+    assert Evaluation.for_kind("corners").range_bands == RANGE_BANDS["corners"]
+
+
+# --- includes and paths -------------------------------------------------------------------
+
+def _include(tmp_path: Path, ref: str, where: str = "sub") -> Path:
+    folder = tmp_path / where
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / "child.toml"
+    path.write_text(f'include = {json.dumps(ref)}\nname = "child"\n')
+    return path
+
+
+def test_include_inside_the_folder_and_by_name(tmp_path, table1):
+    base = copy.deepcopy(table1)
+    base["name"] = "base"
+    base["scenes"]["count"] = 2
+    (tmp_path / "sub" / "lib").mkdir(parents=True)
+    write(tmp_path / "sub" / "lib", base, "base.toml")
+    exp = load_experiment(_include(tmp_path, "lib/base.toml"))
+    assert (exp.name, exp.count) == ("child", 2)
+    exp = load_experiment(_include(tmp_path, "table1-ci"))  # a shipped one, by name
+    assert (exp.name, exp.count) == ("child", 6)
+    exp = load_experiment(_include(tmp_path, "table1.toml"))  # no such file here: shipped
+    assert exp.count == 48
+
+
+@pytest.mark.parametrize(("ref", "match"), [
+    ("../base.toml", r"'\.\.' refused"),
+    ("lib/../../base.toml", r"'\.\.' refused"),
+    ("/etc/base.toml", "absolute paths are refused"),
+    ("~/base.toml", "absolute paths are refused"),
+    ("nosuch", "Unknown experiment 'nosuch'"),
+    ("lib/table1.toml", "Unknown experiment"),  # a path is never a shipped name
+])
+def test_include_may_not_escape(tmp_path, table1, ref, match):
+    write(tmp_path, table1, "base.toml")
+    with pytest.raises(ValueError, match=match):
+        load_experiment(_include(tmp_path, ref))
+
+
+def test_include_absolute_path_refused_even_to_a_real_file(tmp_path, table1):
+    target = write(tmp_path, table1, "base.toml")
+    with pytest.raises(ValueError, match="absolute paths are refused"):
+        load_experiment(_include(tmp_path, str(target)))
+    # ... while the same file given at the top (the command line) loads.
+    assert load_experiment(target.resolve()).name == "table1"
+
+
+def test_include_symlink_out_of_the_folder_refused(tmp_path, table1):
+    target = write(tmp_path, table1, "base.toml")
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "sub" / "link.toml").symlink_to(target)
+    with pytest.raises(ValueError, match="outside"):
+        load_experiment(_include(tmp_path, "link.toml"))
+
+
+def test_include_cycle(tmp_path):
+    path = _include(tmp_path, "child.toml")
+    with pytest.raises(ValueError, match="include cycle"):
+        load_experiment(path)
+
+
+def test_unknown_top_level_experiment():
+    with pytest.raises(ValueError, match="did you mean 'table1'"):
+        load_experiment("tabel1")
+    with pytest.raises(ValueError, match="Unknown experiment"):
+        load_experiment("../harness/experiments/table1")
+
+
+# --- seeds --------------------------------------------------------------------------------
+
+@pytest.mark.parametrize(("text", "seeds"), [
+    ("0-9", tuple(range(10))), ("0,3,5", (0, 3, 5)), ("0-4,10", (0, 1, 2, 3, 4, 10)),
+    ("7", (7,)), (" 5 , 3,3 ", (3, 5)), ("2-2", (2,)), ("3-5,4-6", (3, 4, 5, 6)),
+    ("1000 - 1002", (1000, 1001, 1002)),
+])
+def test_parse_seeds(text, seeds):
+    assert parse_seeds(text) == seeds
+
+
+@pytest.mark.parametrize(("text", "match"), [
+    ("", "empty"), ("  ", "empty"), ("-1", "non-negative"), ("3,-2", "non-negative"),
+    ("9-0", "backwards; write 0-9"), ("1,,2", "item ''"), ("0,", "item ''"),
+    ("a", "item 'a'"), ("1.5", "item '1.5'"), ("0-", "item '0-'"), ("0-3-5", "item '0-3-5'"),
+    ("0-1000000", "more than"),
+])
+def test_parse_seeds_refuses(text, match):
+    with pytest.raises(ValueError, match=match):
+        parse_seeds(text)
+
+
+def test_parse_seeds_wants_a_string():
+    with pytest.raises(TypeError, match="seeds"):
+        parse_seeds(3)
+
+
+def test_seed_overrides_and_multi_seed_specs():
+    exp = load_experiment("holes-ci", seeds="0-2")
+    assert exp.seeds == (0, 1, 2) and exp.seed == 0
+    expected = [s for seed in (0, 1, 2) for f in ("table1", "dotplane")
+                for s in family_specs(f, 1, seed)]
+    assert [s.content_hash() for s in exp.scene_specs()] == [
+        s.content_hash() for s in expected]
+    assert exp.raw["scenes"]["seeds"] == (0, 1, 2) and "seed" not in exp.raw["scenes"]
+    one = load_experiment("table1-ci", seed=3)
+    assert one.seeds == (3,) and one.raw["scenes"]["seed"] == 3
+    assert [s.seed for s in one.scene_specs()] == [s.seed for s in family_specs("table1", 6, 3)]
+    assert load_experiment("table1-ci", seeds=[5, 1, 5]).seeds == (1, 5)
+
+
+def test_seeds_in_the_file(table1):
+    data = copy.deepcopy(table1)
+    del data["scenes"]["seed"]
+    data["scenes"]["seeds"] = "4-5,1"
+    assert experiment_from_dict(data).seeds == (1, 4, 5)
+    data["scenes"]["seeds"] = [2, 0]
+    assert experiment_from_dict(data).seeds == (0, 2)
+
+
+@pytest.mark.parametrize(("kwargs", "error"), [
+    ({"seed": -1}, ValueError), ({"seed": True}, TypeError), ({"seed": 1, "seeds": "2"},
+                                                             ValueError),
+    ({"seeds": []}, ValueError), ({"seeds": "x"}, ValueError), ({"seeds": [1.5]}, TypeError),
+])
+def test_bad_seed_overrides(kwargs, error):
+    with pytest.raises(error, match="seed"):
+        load_experiment("table1-ci", **kwargs)
+
+
+# --- pickling, immutability, hash ---------------------------------------------------------
+
+@pytest.mark.parametrize("name", ["table1", "holes-ci", "dotplane"])
+def test_pickle_round_trip(name):
+    exp = load_experiment(name, seeds="0-1")
+    back = pickle.loads(pickle.dumps(exp))
+    assert back == exp and hash(back) == hash(exp)
+    assert back.config_hash == exp.config_hash
+    assert json.dumps(back.raw, sort_keys=True) == json.dumps(exp.raw, sort_keys=True)
+
+
+def test_experiment_is_read_only():
+    exp = load_experiment("table1-ci")
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        exp.seeds = (1,)
+    with pytest.raises(TypeError, match="read-only"):
+        exp.raw["scenes"]["seed"] = 3
+    with pytest.raises(TypeError, match="read-only"):
+        exp.metrics["f"] = "higher"
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        exp.evaluation.tolerance_px = 3.0
+
+
+def test_config_hash_ignores_seeds_and_follows_evaluation(table1):
+    base = load_experiment("table1").config_hash
+    assert load_experiment("table1", seed=7).config_hash == base
+    assert load_experiment("table1", seeds="0-9").config_hash == base
+    data = copy.deepcopy(table1)
+    data["evaluation"] = {"tolerance_px": 2.0}  # the default, written out: same config
+    assert experiment_from_dict(data).config_hash == base
+    for key, value in [("tolerance_px", 3.0), ("range_bands", [4, 30]),
+                       ("matcher_holes", False), ("thresholds", 5)]:
+        data["evaluation"] = {key: value}
+        assert experiment_from_dict(data).config_hash != base, key
+    data = copy.deepcopy(table1)
+    data["pipeline"]["max_disparity"] = 96
+    assert experiment_from_dict(data).config_hash != base
+    assert load_experiment("table1-ci").config_hash != base
