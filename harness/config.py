@@ -575,8 +575,9 @@ def _validate(data: dict, source: str) -> _Experiment:
     try:
         return _Experiment.model_validate(data)
     except ValidationError as exc:
-        _fail(source, [_message(e, data) for e in exc.errors()])
-        raise  # unreachable: _fail raised
+        lines = [_message(e, data) for e in exc.errors()]
+    _fail(source, lines)  # outside the handler: no pydantic traceback chained to ours
+    raise AssertionError("unreachable")
 
 
 def _cross_checks(model: _Experiment) -> list[tuple[tuple, str]]:

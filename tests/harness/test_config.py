@@ -463,6 +463,8 @@ def test_pickle_round_trip(name):
     assert back == exp and hash(back) == hash(exp)
     assert back.config_hash == exp.config_hash
     assert json.dumps(back.raw, sort_keys=True) == json.dumps(exp.raw, sort_keys=True)
+    # The merged table rebuilds the same experiment (seeds included) without the file.
+    assert experiment_from_dict(exp.raw, source=name) == exp
 
 
 def test_experiment_is_read_only():
