@@ -18,7 +18,8 @@ What is compared, and how:
   direction, is a change. Worse than the baseline is a regression; better is an
   improvement, which also fails, so that the baseline is updated (``--write``) and the next
   regression is measured from the better value. Within the tolerance passes.
-- A method in the baseline but not the run, or in the run but not the baseline, is a change.
+- A method in the baseline but not the run, or in the run but not the baseline, is a change;
+  so is a metric the experiment declares that the baseline does not record.
 
 Exit codes (:func:`check_exit_code`): 0 passed, 1 changed, 2 invalid input (a malformed or
 empty baseline, missing keys, a non-finite or negative tolerance, a missing run file).
@@ -146,7 +147,11 @@ def read_run(run_dir: str | Path) -> RunSummary:
     missing = [k for k in ("experiment", "seed", "frame_seeds", "config") if k not in manifest]
     if missing:
         raise ValueError(f"{run / 'manifest.json'} lacks keys {missing}")
-    directions = dict(manifest["config"].get("metrics", {}))
+    config = manifest["config"]
+    if not isinstance(config, dict) or not isinstance(config.get("metrics", {}), dict):
+        raise ValueError(f"{run / 'manifest.json'}: 'config' must hold the experiment's "
+                         "[metrics] table")
+    directions = dict(config.get("metrics", {}))
     for metric, sense in directions.items():
         if sense not in ("lower", "higher"):
             raise ValueError(f"metric {metric!r} of the run must be 'lower' or 'higher' "
@@ -319,6 +324,10 @@ def check_run(run_dir: str | Path, baseline_path: str | Path) -> CheckResult:
             else:
                 status, note = "improved", f"{note}; {_UPDATE}"
             out.append(Finding(f"{method} {metric}", base, got, status, note))
+    recorded = {m for v in baseline["metrics"].values() for m in v}
+    for metric in sorted(set(run.directions) - recorded):
+        out.append(Finding(f"metric {metric}", None, "declared", "changed",
+                           f"the experiment declares a metric the baseline lacks; {_UPDATE}"))
     for method in sorted(set(run.metrics) - set(baseline["metrics"])):
         out.append(Finding(f"{method}", None, "present", "changed",
                            f"method not in the baseline; {_UPDATE}"))

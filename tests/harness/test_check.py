@@ -160,6 +160,15 @@ def test_methods_missing_or_added_are_changes(base, tmp_path):
     assert "--write" in bad["lindeberg"]
 
 
+def test_a_metric_the_baseline_lacks_is_a_change(base, tmp_path):
+    _, path = base
+    metrics = {"false_negatives": "lower", "false_positives": "lower",
+               "true_positives": "higher"}
+    result = check_run(_write_run(tmp_path / "run", _results(), metrics=metrics), path)
+    bad = [f for f in result.findings if f.status != "ok"]
+    assert [f.item for f in bad] == ["metric true_positives"] and "--write" in bad[0].note
+
+
 def test_a_run_whose_every_task_failed_reports_every_method_missing(base, tmp_path):
     _, path = base
     run = _write_run(tmp_path / "run", pd.DataFrame(),
