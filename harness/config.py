@@ -603,11 +603,6 @@ def _cross_checks(model: _Experiment) -> list[tuple[tuple, str]]:
         if m.baseline is not None and model.kind != "edges":
             issues.append((("methods", j, "baseline"), "classical baselines give edge maps "
                            f"only, for edge experiments; not for kind {model.kind!r}"))
-    matcher = model.pipeline.matcher
-    if (matcher not in (None, DEFAULT_MATCHER)
-            and "matcher" not in {f.name for f in dataclasses.fields(PipelineConfig)}):
-        issues.append((("pipeline", "matcher"), f"plug-in matcher {matcher!r} given, but "
-                       "this pipeline has no matcher setting yet"))
     return issues
 
 
@@ -923,8 +918,6 @@ def experiment_from_dict(data: Mapping[str, Any], *, source: str = "experiment",
     cues = model.cues.given()
     if "width_tolerance" in cues:
         cues["width_tolerance"] = tuple(cues["width_tolerance"])
-    if "matcher" in pipe and "matcher" not in {f.name for f in dataclasses.fields(PipelineConfig)}:
-        pipe.pop("matcher")  # the default matcher: the only one this pipeline runs
     pipeline = PipelineConfig(**pipe, bank=bank, cues=Cues(**cues))
 
     methods = []
