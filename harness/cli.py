@@ -112,7 +112,7 @@ def _cmd_cache(args: argparse.Namespace) -> int:
 def _cmd_check(args: argparse.Namespace) -> int:
     import json
 
-    from harness.check import check, make_baseline
+    from harness.check import make_baseline
 
     if args.write:
         tol = json.loads(args.tolerance)
@@ -122,9 +122,60 @@ def _cmd_check(args: argparse.Namespace) -> int:
         atomic_write_text(args.baseline, json.dumps(baseline, indent=1, sort_keys=True) + "\n")
         print(f"baseline written: {args.baseline}")
         return 0
-    ok, lines = check(args.run_dir, args.baseline)
-    print("\n".join(lines))
-    return 0 if ok else 1
+    from harness.check import check_exit_code
+
+    return check_exit_code(args.run_dir, args.baseline)
+
+
+def _frame_loader(run_dir: str):
+    """``load(scene_hash, seed) -> (left, records)`` from a run's task files and the frame
+    cache it used (for the sheet of newly missed objects)."""
+    import json
+    from pathlib import Path
+
+    from scenes import frame_cache
+    from scenes.spec import SceneSpec
+
+    from harness.compare import parse_ref
+
+    run = parse_ref(run_dir).run
+    root = json.loads((run / "manifest.json").read_text()).get("frame_cache")
+    cache = frame_cache(root)
+
+    def load(scene_hash: str, seed: int):
+        data = json.loads((run / "tasks" / f"{scene_hash}.json").read_text())
+        frame = cache.load(SceneSpec.from_dict(data["spec"]))
+        if frame is None:
+            raise FileNotFoundError(f"frame {data['scene']} is not in the cache at {cache.root}")
+        return frame.left, frame.records
+
+    return load
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    import cv2
+
+    from harness.compare import compare, missed_sheet
+    from scenes.store import atomic_write_bytes, atomic_write_text
+
+    result = compare(args.a, args.b, alpha=args.alpha, resamples=args.resamples,
+                     seed=args.seed)
+    print(result.to_markdown())
+    if args.json:
+        atomic_write_text(args.json, result.to_json() + "\n")
+    if args.sheet:
+        missed = [row for pair in result.pairs for row in pair.newly_missed]
+        if missed:
+            sheet = missed_sheet(missed, _frame_loader(args.b))
+            atomic_write_bytes(args.sheet, cv2.imencode(".png", sheet)[1].tobytes())
+            print(f"sheet of {len(missed)} newly missed objects: {Path(args.sheet)}")
+    if args.html:
+        from reports.html import comparison_html
+
+        atomic_write_text(args.html, comparison_html(result.to_dict()))
+    return result.exit_code
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -174,13 +225,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--remove", action="store_true", help="with verify: delete bad entries")
     p.set_defaults(func=_cmd_cache)
 
-    p = sub.add_parser("check", help="compare a run with a baseline; exit 1 on regression")
+    p = sub.add_parser("check", help="compare a run with a baseline; exit 1 on any change "
+                                     "beyond tolerance, 2 on invalid input")
     p.add_argument("run_dir")
     p.add_argument("--baseline", required=True, help="baseline JSON file")
     p.add_argument("--write", action="store_true", help="write the baseline from this run")
     p.add_argument("--tolerance", default='{"false_negatives": 1, "false_positives": 2}',
                    help="with --write: JSON of per-metric tolerances")
     p.set_defaults(func=_cmd_check)
+
+    p = sub.add_parser("compare", help="paired statistics of B against A (RUN or RUN:METHOD);"
+                                       " exit 1 when B is significantly worse")
+    p.add_argument("a", help="reference: RUN or RUN:METHOD")
+    p.add_argument("b", help="candidate: RUN or RUN:METHOD")
+    p.add_argument("--alpha", type=float, default=0.05, help="significance level")
+    p.add_argument("--resamples", type=int, default=10000, help="bootstrap resamples")
+    p.add_argument("--seed", type=int, default=0, help="bootstrap seed")
+    p.add_argument("--json", default=None, metavar="FILE", help="also write the result as JSON")
+    p.add_argument("--sheet", default=None, metavar="PNG",
+                   help="a sheet of crops around the objects B newly misses")
+    p.add_argument("--html", default=None, metavar="FILE", help="a self-contained HTML page")
+    p.set_defaults(func=_cmd_compare)
     return parser
 
 
