@@ -131,12 +131,10 @@ def _frame_loader(run_dir: str):
     """``load(scene_hash, seed) -> (left, records)`` from a run's task files and the frame
     cache it used (for the sheet of newly missed objects)."""
     import json
-    from pathlib import Path
-
-    from scenes import frame_cache
-    from scenes.spec import SceneSpec
 
     from harness.compare import parse_ref
+    from scenes import frame_cache
+    from scenes.spec import SceneSpec
 
     run = parse_ref(run_dir).run
     root = json.loads((run / "manifest.json").read_text()).get("frame_cache")
