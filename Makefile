@@ -4,7 +4,7 @@ PY      := $(VENV)/bin/python
 HARNESS := $(VENV)/bin/harness
 RUN_DIR ?= runs/table1-s0
 
-.PHONY: bootstrap run test bench lint
+.PHONY: bootstrap run test bench lint lock test-latest
 
 bootstrap:
 	@bash scripts/bootstrap.sh
@@ -24,3 +24,12 @@ bench: bootstrap
 
 lint: bootstrap
 	$(VENV)/bin/ruff check .
+
+# Refresh requirements.lock from pyproject's ranges (LOCK_UPGRADE=1: newest allowed).
+lock: bootstrap
+	@bash scripts/lock.sh
+
+# The newest versions the ranges allow, in a separate environment: drift shows here first.
+test-latest:
+	@VENV=.venv-latest LOCK=none bash scripts/bootstrap.sh
+	.venv-latest/bin/python -m pytest -q $(PYTEST_ARGS)

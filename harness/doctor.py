@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import os
 import platform
+import re
 import sys
 import time
 from importlib import metadata
+from pathlib import Path
 
 import numpy as np
 
@@ -14,6 +16,29 @@ from scenes.gl import DEFAULT_PLATFORM, RenderUnavailable, open_renderer
 
 _PACKAGES = ("numpy", "scipy", "opencv-python-headless", "scikit-image", "pandas",
              "trimesh", "pyrender", "PyOpenGL")
+#: The exact versions the suite passed with (``make lock`` writes it).
+LOCK_FILE = Path(__file__).resolve().parent.parent / "requirements.lock"
+
+
+def _canonical(name: str) -> str:
+    return re.sub(r"[-_.]+", "-", name).lower()
+
+
+def lock_differences(lock: Path = LOCK_FILE) -> list[str] | None:
+    """Installed packages whose version differs from the lock (``None`` without a lock)."""
+    if not lock.is_file():
+        return None
+    installed = {_canonical(d.metadata["Name"]): d.version for d in metadata.distributions()}
+    out = []
+    for line in lock.read_text().splitlines():
+        m = re.match(r"^([A-Za-z0-9][A-Za-z0-9._-]*)==([^\s;#]+)", line)
+        if not m:
+            continue
+        name, want = _canonical(m.group(1)), m.group(2)
+        have = installed.get(name)
+        if have != want:
+            out.append(f"{m.group(1)} {have or 'not installed'} (lock: {want})")
+    return out
 
 
 def _version(dist: str) -> str:
@@ -51,6 +76,16 @@ def doctor(out=sys.stdout) -> int:
     print(f"{'python':<24}{platform.python_version()} ({sys.platform})", file=out)
     for dist in _PACKAGES:
         print(f"{dist:<24}{_version(dist)}", file=out)
+    diffs = lock_differences()
+    if diffs is None:
+        print(f"{'lock':<24}no requirements.lock beside the project", file=out)
+    elif diffs:
+        print(f"{'lock':<24}{len(diffs)} installed versions differ from requirements.lock:",
+              file=out)
+        for d in diffs:
+            print(f"{'':<24}  {d}", file=out)
+    else:
+        print(f"{'lock':<24}every locked version is installed", file=out)
     print(f"{'platform':<24}PYOPENGL_PLATFORM={plat}", file=out)
     size = 64
     try:

@@ -148,12 +148,23 @@ def _claim(run_dir: Path, exp: Experiment, force: bool) -> None:
         if not same:
             _clear(run_dir)
     elif run_dir.is_dir() and any(p.name != ".lock" for p in run_dir.iterdir()):
-        if not force:
+        if _legacy_run_of(run_dir, exp.name):
+            _clear(run_dir)  # a run of this experiment from before run folders were owned
+        elif not force:
             raise ValueError(f"{run_dir} is not empty and is not a run folder; choose another "
                              "--out or pass --force to replace its contents")
-        _clear(run_dir)
+        else:
+            _clear(run_dir)
     atomic_write_text(owner, json.dumps({"experiment": exp.name,
                                          "config_hash": exp.config_hash}, indent=1))
+
+
+def _legacy_run_of(run_dir: Path, name: str) -> bool:
+    try:
+        manifest = json.loads((run_dir / "manifest.json").read_text())
+    except (OSError, ValueError):
+        return False
+    return isinstance(manifest, dict) and manifest.get("experiment") == name
 
 
 def _clear(run_dir: Path) -> None:
