@@ -22,3 +22,17 @@ def test_doctor_fails_in_one_line_on_a_bad_platform():
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1, proc.stderr
     assert "PYOPENGL_PLATFORM" in lines[0] and "Traceback" not in proc.stderr
+
+
+def test_doctor_reports_versions_that_differ_from_the_lock(tmp_path):
+    from importlib import metadata
+
+    from harness.doctor import lock_differences
+
+    lock = tmp_path / "requirements.lock"
+    lock.write_text(f"numpy=={metadata.version('numpy')}\n    # via x\n"
+                    "scipy==0.0.1\nnot-a-real-package==1.0\n")
+    diffs = lock_differences(lock)
+    assert diffs == [f"scipy {metadata.version('scipy')} (lock: 0.0.1)",
+                     "not-a-real-package not installed (lock: 1.0)"]
+    assert lock_differences(tmp_path / "missing.lock") is None
