@@ -97,8 +97,11 @@ def _check_out(out: str | Path) -> Path:
     return path
 
 
-def task_problem(data: object, frame: _Frame, config_hash: str, digest: str) -> str | None:
-    """Why a task file cannot be reused (``None`` when it can)."""
+def task_problem(data: object, frame: _Frame, config_hash: str, digest: str, *,
+                 reuse: bool = True) -> str | None:
+    """Why a task file cannot be used (``None`` when it can). For ``reuse`` (skipping the
+    task), a file whose methods partly failed is not enough: they are tried again; for the
+    tables, its other methods' results count."""
     if not isinstance(data, dict):
         return "not a JSON object"
     if data.get("schema") != TASK_SCHEMA:
@@ -115,19 +118,21 @@ def task_problem(data: object, frame: _Frame, config_hash: str, digest: str) -> 
             return f"`{key}` is not a list of records"
     if not data["rows"]:
         return "`rows` is empty"
-    if data.get("method_errors"):
+    if reuse and data.get("method_errors"):
         return "some methods failed"
     if any(r.get("scene_hash") != frame.key for r in data["rows"]):
         return "rows of another frame"
     return None
 
 
-def _read_task(path: Path, frame: _Frame, config_hash: str, digest: str) -> dict | None:
+def _read_task(path: Path, frame: _Frame, config_hash: str, digest: str, *,
+               reuse: bool = True) -> dict | None:
     try:
         data = json.loads(path.read_text())
     except (OSError, ValueError):
         return None
-    return data if task_problem(data, frame, config_hash, digest) is None else None
+    problem = task_problem(data, frame, config_hash, digest, reuse=reuse)
+    return data if problem is None else None
 
 
 def _claim(run_dir: Path, exp: Experiment, force: bool) -> None:
@@ -380,7 +385,7 @@ def _write_tables(run_dir: Path, frames, task_path, config_hash: str, digest: st
     parts: dict[str, list[dict]] = {name: [] for name in TABLES}
     finished = []
     for f in frames:
-        data = _read_task(task_path(f), f, config_hash, digest)
+        data = _read_task(task_path(f), f, config_hash, digest, reuse=False)
         if data is None:
             continue
         finished.append(f.key)

@@ -1,0 +1,106 @@
+"""Plug-in detectors through the harness: the shipped examples in table1-ci, the protocol
+enforced per method, and failures that name the method and keep the others."""
+
+from __future__ import annotations
+
+import shutil
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from harness import plugins
+from harness.compare import compare
+from harness.runner import RunFailed, run_experiment
+
+ROOT = Path(__file__).parents[2]
+EXAMPLES = ROOT / "examples"
+
+
+@pytest.fixture
+def examples_on_path(monkeypatch):
+    monkeypatch.syspath_prepend(str(EXAMPLES))
+
+
+def _ci_copy(tmp_path: Path, extra: str = "") -> Path:
+    shutil.copy(EXAMPLES / "regression.toml", tmp_path / "regression.toml")
+    path = tmp_path / "regression-ci.toml"
+    path.write_text('include = "regression.toml"\nname = "regression-ci"\n'
+                    "[scenes]\ncount = 6\n" + extra)
+    return path
+
+
+def test_plugins_run_in_table1_ci_and_compare(tmp_path, frame_cache_root, examples_on_path):
+    run = run_experiment(str(_ci_copy(tmp_path)), out=tmp_path / "run", workers=1,
+                         cache_root=frame_cache_root, quiet=True)
+    results = pd.read_csv(run / "results.csv", dtype={"method": str})
+    assert set(results["method"]) == {"variable", "same", "degraded", "cv-canny"}
+    by = results.groupby("method")[["false_negatives", "false_positives"]].sum()
+    assert (by.loc["same"] == by.loc["variable"]).all()  # the built-in IS the protocol
+    assert by.loc["degraded", "false_negatives"] >= by.loc["variable", "false_negatives"]
+    same = compare(f"{run}:variable", f"{run}:same")
+    assert same.exit_code == 0 and same.pairs[0].verdict == "no significant change"
+    assert same.pairs[0].mcnemar.pvalue == 1.0
+
+
+def _bad_detectors(name: str):
+    def raises(image, range_m, *, fx):
+        raise RuntimeError("my detector broke")
+
+    def wrong_shape(image, range_m, *, fx):
+        return np.zeros((3, 3), bool)
+
+    def not_a_result(image, range_m, *, fx):
+        return "edges"
+
+    return {"raises": raises, "wrong_shape": wrong_shape, "not_a_result": not_a_result}[name]
+
+
+@pytest.mark.parametrize("bad, message", [
+    ("raises", "RuntimeError: my detector broke"),
+    ("wrong_shape", "recognition needs a rangescale.EdgeResult"),
+    ("not_a_result", "returned str"),
+])
+def test_a_broken_detector_fails_in_one_line_and_the_others_are_kept(
+        tmp_path, frame_cache_root, monkeypatch, bad, message):
+    mod = type(sys)("broken_plugin")
+    mod.detect = _bad_detectors(bad)
+    monkeypatch.setitem(sys.modules, "broken_plugin", mod)
+    path = tmp_path / "broken.toml"
+    path.write_text('include = "table1-ci"\nname = "broken"\n[scenes]\ncount = 2\n'
+                    '[[methods]]\nname = "2.0"\nsigma = 2.0\n'
+                    '[[methods]]\nname = "mine"\ndetector = "broken_plugin:detect"\n')
+    with pytest.raises(RunFailed) as info:
+        run_experiment(str(path), out=tmp_path / "run", workers=1,
+                       cache_root=frame_cache_root, quiet=True)
+    assert "method 'mine' failed" in str(info.value) and message in str(info.value)
+    results = pd.read_csv(tmp_path / "run" / "results.csv", dtype={"method": str})
+    assert set(results["method"]) == {"2.0"} and len(results) == 2  # the others kept
+
+
+def test_an_unimportable_detector_fails_before_rendering(tmp_path, monkeypatch):
+    import scenes.render
+
+    def no_render(spec):  # pragma: no cover - must not be reached
+        raise AssertionError("rendered before the plug-in was checked")
+
+    monkeypatch.setattr(scenes.render, "render", no_render)
+    path = tmp_path / "missing.toml"
+    path.write_text('include = "table1-ci"\nname = "missing"\n'
+                    '[[methods]]\nname = "mine"\ndetector = "no_such_module:detect"\n')
+    with pytest.raises(ValueError, match="method 'mine'.*cannot be imported.*no_such_module"):
+        run_experiment(str(path), out=tmp_path / "run", workers=1,
+                       cache_root=str(tmp_path / "cache"), quiet=True)
+
+
+def test_resolve_names_builtins_entry_points_and_references():
+    assert plugins.resolve("variable") is plugins.BUILTINS["detector"]["variable"]
+    assert plugins.resolve("rangescale.detectors:lindeberg").__name__ == "lindeberg"
+    with pytest.raises(ValueError, match="did you mean 'variable'"):
+        plugins.resolve("variabel")
+    with pytest.raises(ValueError, match="not callable"):
+        plugins.resolve("rangescale.detectors:SIZE_FRACTION")
+    with pytest.raises(ValueError, match="Unknown plug-in kind"):
+        plugins.resolve("x", "renderer")
