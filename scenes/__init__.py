@@ -12,10 +12,10 @@ from __future__ import annotations
 
 import os
 
+from scenes import render as _render_module  # as a module: `scenes.render` stays one
 from scenes.cache import FrameCache
 from scenes.families import FAMILIES, family_specs
 from scenes.frame import Frame, load_frame, save_frame
-from scenes import render as _render_module  # the module; `scenes.render` stays it
 from scenes.spec import NoiseSpec, ObjectSpec, RigSpec, SceneSpec
 from scenes.store import cache_dir
 

@@ -90,7 +90,7 @@ def test_an_unimportable_detector_fails_before_rendering(tmp_path, monkeypatch):
     path = tmp_path / "missing.toml"
     path.write_text('include = "table1-ci"\nname = "missing"\n'
                     '[[methods]]\nname = "mine"\ndetector = "no_such_module:detect"\n')
-    with pytest.raises(ValueError, match="method 'mine'.*cannot be imported.*no_such_module"):
+    with pytest.raises(ValueError, match=r"method 'mine'.*cannot be imported.*no_such_module"):
         run_experiment(str(path), out=tmp_path / "run", workers=1,
                        cache_root=str(tmp_path / "cache"), quiet=True)
 

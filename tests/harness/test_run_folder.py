@@ -50,7 +50,7 @@ def test_another_config_on_the_same_folder_is_refused_and_force_replaces(tmp_pat
     out = tmp_path / "run"
     _run(_toml(tmp_path, q=0.7), out, frame_cache_root)
     rows = len(pd.read_csv(out / "results.csv"))
-    with pytest.raises(ValueError, match="another config.*--force"):
+    with pytest.raises(ValueError, match=r"another config.*--force"):
         _run(_toml(tmp_path, q=0.75, name="other.toml"), out, frame_cache_root)
     assert len(pd.read_csv(out / "results.csv")) == rows  # nothing lost
     _run(_toml(tmp_path, q=0.75, name="other.toml"), out, frame_cache_root, force=True)
@@ -110,10 +110,8 @@ def test_results_follow_the_code(tmp_path, frame_cache_root):
     a = pd.read_csv(out / "results.csv")
     detectors = tree / "rangescale" / "detectors.py"
     text = detectors.read_text()
-    edited = text.replace("    return detect_edges(image, positive(sigma, \"sigma\"), bank=_bank(bank),\n"
-                          "                        high_quantile=high_quantile,",
-                          "    return detect_edges(image, positive(sigma, \"sigma\"), bank=_bank(bank),\n"
-                          "                        high_quantile=0.995,")
+    old = "high_quantile=high_quantile, low_ratio=low_ratio)"
+    edited = text.replace(old, "high_quantile=0.995, low_ratio=low_ratio)", 1)
     assert edited != text
     detectors.write_text(edited)
     subprocess.run(cmd, check=True, env=env, cwd=tree, timeout=300, capture_output=True)
@@ -169,7 +167,7 @@ def test_a_signal_stops_every_worker_and_keeps_finished_tasks(tmp_path, frame_ca
     if sig != signal.SIGKILL:
         assert proc.returncode == 128 + sig, err
         assert "run the same command again to resume" in err and err.count("\n") == 1
-    gone, alive = psutil.wait_procs(workers, timeout=15)
+    _gone, alive = psutil.wait_procs(workers, timeout=15)
     assert not alive, f"workers outlived the run: {alive}"
     kept = len(list((out / "tasks").glob("*.json")))
     assert kept >= 1
