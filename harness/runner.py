@@ -302,6 +302,8 @@ def _run(exps: dict[int, Experiment], seed_list, run_dir: Path, source, workers,
                              recognition=exp.kind == "recognition")
     if exp.kind == "edges" and finished:
         _edge_summary(run_dir, exp)
+    if exp.kind == "recognition" and finished:
+        _recognition_summary(run_dir)
     failed_keys = {f["scene_hash"] for f in failures}
     manifest = {
         "experiment": exp.name, "kind": exp.kind, "experiment_source": str(source),
@@ -368,6 +370,19 @@ def _edge_summary(run_dir: Path, exp: Experiment) -> None:
         counts = [json.loads(x) for x in sub["sweep"]]
         out[m] = benchmark([np.asarray(c) for c in counts], exp.evaluation.thresholds)
     atomic_write_text(run_dir / "edge_summary.json", json.dumps(out, indent=1))
+
+
+def _recognition_summary(run_dir: Path) -> None:
+    """Intervals and paired tests per method (``table1_stats.csv``), from the per-object
+    tables, computed once when the run is made."""
+    from harness.summary import recognition_stats
+
+    outcomes = pd.read_csv(run_dir / "outcomes.csv", dtype={"method": str})
+    fps = pd.read_csv(run_dir / "false_positives.csv", dtype={"method": str})
+    if outcomes.empty:
+        return
+    atomic_write_text(run_dir / "table1_stats.csv",
+                      recognition_stats(outcomes, fps).to_csv(index=False))
 
 
 def _write_figures(run_dir: Path, figures: dict[str, bytes]) -> list[str]:

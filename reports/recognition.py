@@ -9,7 +9,7 @@ import pandas as pd
 
 from reports._io import write_atomic
 from reports.figures import detection_panels, fn_fp_bars
-from reports.tables import band_table, recognition_table, to_latex, to_markdown
+from reports.tables import band_table, recognition_table, stats_table, to_latex, to_markdown
 
 
 def write_report(run_dir: str | Path, *, panels: list[dict] | None = None) -> Path:
@@ -27,12 +27,21 @@ def write_report(run_dir: str | Path, *, panels: list[dict] | None = None) -> Pa
         raise ValueError(f"{results_path} has no rows")
     manifest = json.loads((run / "manifest.json").read_text())
     table = recognition_table(results)
+    stats_path = run / "table1_stats.csv"
+    if stats_path.exists():
+        table = stats_table(table, pd.read_csv(stats_path, dtype={"method": str}))
     bands = band_table(results)
+    seeds = manifest.get("seeds", [manifest["seed"]])
+    seed_text = (f"seed {seeds[0]}" if len(seeds) == 1
+                 else f"seeds {', '.join(map(str, seeds))}")
     write_atomic(run / "table1.md", to_markdown(table))
     write_atomic(run / "table1.csv", table.to_csv(index=False))
+    latex_cols = [c for c in ("method", "false_negatives", "miss_rate_95", "false_positives",
+                              "fp_per_frame_95", "p_mcnemar_vs_variable") if c in table]
     write_atomic(run / "table1.tex", to_latex(
-        table[["method", "false_negatives", "false_positives"]],
-        caption=f"Ordnance recognition, {manifest['experiment']} (seed {manifest['seed']})"))
+        table[latex_cols], caption=f"Ordnance recognition, {manifest['experiment']} "
+        f"({seed_text}); 95 \\% intervals: Wilson for the miss rate, bootstrap over frames "
+        "for false positives per frame; p: exact McNemar against variable"))
     write_atomic(run / "bands.md", to_markdown(bands))
     write_atomic(run / "fn_fp.png", fn_fp_bars(table))
     if panels:
@@ -41,7 +50,7 @@ def write_report(run_dir: str | Path, *, panels: list[dict] | None = None) -> Pa
     stereo = results.drop_duplicates("scene")[stereo_cols].median() if stereo_cols else None
     frames = results["scene"].nunique()
     lines = [
-        f"# {manifest['experiment']}: ordnance recognition (seed {manifest['seed']})",
+        f"# {manifest['experiment']}: ordnance recognition ({seed_text})",
         "",
         f"{frames} frames, {int(table['objects'].iloc[0])} ordnance items; range from "
         f"{manifest['config'].get('pipeline', {}).get('range_source', 'stereo')}, holes "
@@ -54,6 +63,10 @@ def write_report(run_dir: str | Path, *, panels: list[dict] | None = None) -> Pa
         "",
         "`paper_fn` / `paper_fp`: Olson (2000), Table 1, on 48 real images (not these).",
         "`first_miss_m`: the smallest range at which the method missed the object.",
+        "`miss_rate_95`: misses / objects with its Wilson 95 % interval; `fp_per_frame_95`: "
+        "false positives per frame with a bootstrap 95 % interval over frames (10,000 "
+        "resamples, seed 0); `p_mcnemar_vs_variable`: exact McNemar test of the method's "
+        "per-object hits against `variable`'s (a difference is a finding only when p < 0.05).",
         "",
         to_markdown(table),
         "![false negatives and false positives per method](fn_fp.png)",

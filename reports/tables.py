@@ -45,6 +45,31 @@ def recognition_table(results: pd.DataFrame, *, with_paper: bool = True) -> pd.D
     return table
 
 
+def stats_table(table: pd.DataFrame, stats: pd.DataFrame,
+                reference: str = "variable") -> pd.DataFrame:
+    """Table 1 with its statistics (``table1_stats.csv``, made when the run was): each
+    method's misses with the Wilson 95 % interval of the miss rate, false positives per
+    frame with their bootstrap interval, the exact McNemar p-value against ``reference``
+    and, over several seeds, the range of misses across seeds."""
+    s = stats.set_index("method")
+    out = table.set_index("method")
+    out["miss_rate_95"] = [f"{s.loc[m, 'miss_rate']:.3f} [{s.loc[m, 'miss_low']:.3f}, "
+                           f"{s.loc[m, 'miss_high']:.3f}]" if m in s.index else "-"
+                           for m in out.index]
+    out["fp_per_frame_95"] = [f"{s.loc[m, 'fp_per_frame']:.3f} [{s.loc[m, 'fp_low']:.3f}, "
+                              f"{s.loc[m, 'fp_high']:.3f}]" if m in s.index else "-"
+                              for m in out.index]
+    col = f"p_vs_{reference}"
+    if col in s:
+        out[f"p_mcnemar_vs_{reference}"] = [
+            "-" if m not in s.index or pd.isna(s.loc[m, col]) else f"{s.loc[m, col]:.3g}"
+            for m in out.index]
+    if int(s["seeds"].max()) > 1:
+        out["misses_per_seed"] = [f"{int(s.loc[m, 'misses_min'])}-{int(s.loc[m, 'misses_max'])}"
+                                  if m in s.index else "-" for m in out.index]
+    return out.reset_index()
+
+
 def band_labels(bands) -> list[str]:
     """``["4-10 m", ...]`` for band edges ``[4, 10, ...]``."""
     return [f"{lo:g}-{hi:g} m" for lo, hi in itertools.pairwise(bands)]
