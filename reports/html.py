@@ -913,7 +913,7 @@ def _pair_html(p: Mapping, crops: Mapping[str, bytes], conf: str) -> str:
              f" → {_e(p.get('false_positives_b'))} on {_e(p.get('frames'))} frames</div></div>"]
     rows = [
         ["miss rate (Wilson)", _interval(p.get("miss_rate_a"), sign=""),
-         _interval(p.get("miss_rate_b"), sign=""), _num(p.get("change_misses"), "+d")],
+         _interval(p.get("miss_rate_b"), sign=""), _num(p.get("change_misses"), "+.0f")],
         ["false positives per frame (bootstrap)",
          _interval(p.get("false_positives_per_frame_a"), sign=""),
          _interval(p.get("false_positives_per_frame_b"), sign=""),
