@@ -58,7 +58,7 @@ nav{font-size:13px;margin:8px 0 4px;color:var(--muted)}
 nav a{margin-right:14px}
 .sub{color:var(--muted);margin:0 0 10px}
 .badge{display:inline-block;font-size:12px;font-weight:600;padding:2px 9px;border-radius:12px;
-margin:0 6px 4px 0;background:var(--plain-bg);color:var(--fg)}
+margin:0 6px 4px 0;background:var(--plain-bg);color:var(--fg);white-space:nowrap}
 .badge.good{background:var(--good-bg);color:var(--good)}
 .badge.bad{background:var(--bad-bg);color:var(--bad)}
 .badge.warn{background:var(--warn-bg);color:var(--warn)}
@@ -79,6 +79,8 @@ caption{caption-side:top;text-align:left;font-size:12px;color:var(--muted);paddi
 th,td{padding:4px 10px;border-bottom:1px solid var(--line);text-align:left;vertical-align:top}
 th{background:var(--zebra);font-weight:600;border-bottom:2px solid var(--line);
 white-space:nowrap}
+table.wrap th{white-space:normal;vertical-align:bottom}
+table.wrap td.num{white-space:nowrap}
 tbody tr:nth-child(even){background:var(--zebra)}
 tbody tr:hover{background:#eef4fd}
 td.num,th.num{text-align:right;font-variant-numeric:tabular-nums}
@@ -187,13 +189,14 @@ def _cell_class(text: str) -> str:
 
 
 def _table(header: list[str], rows: Iterable[list[str]], *, caption: str = "",
-           raw: bool = False) -> str:
+           raw: bool = False, cls: str = "") -> str:
     """An HTML table; cells are escaped unless ``raw`` (then they are HTML already)."""
     cells = [[str(c) for c in r] for r in rows]
     # a column whose every body cell is numeric is right-aligned, header included
     numeric = [bool(cells) and all(_cell_class(r[i]) for r in cells if i < len(r))
                for i in range(len(header))] if not raw else [False] * len(header)
-    out = ['<div class="scroll"><table>']
+    table_attr = f' class="{_e(cls)}"' if cls else ""
+    out = [f'<div class="scroll"><table{table_attr}>']
     if caption:
         out.append(f"<caption>{caption}</caption>")
     num = ' class="num"'
@@ -933,15 +936,21 @@ def _pair_html(p: Mapping, crops: Mapping[str, bytes], conf: str) -> str:
         for r in newly:
             key = f"{r.get('scene_hash')}-{r.get('seed')}-{r.get('object_id')}"
             png = crops.get(key)
-            pic = (_img(png, f"crop of {key}") if png is not None
-                   else '<p class="none">no crop</p>')
+            pic = '<p class="none">no crop</p>'
+            if png is not None:
+                shape = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_GRAYSCALE)
+                width = None if shape is None else shape.shape[1] * _zoom(*shape.shape)
+                pic = _img(png, f"crop of {key}", cls="crop", width=width)
+            where = [f"{_num(r.get('range_m'), '.1f')} m" if r.get("range_m") is not None
+                     else "", f"{_num(r.get('los_angle_deg'), '.0f')}° to the line of sight"
+                     if r.get("los_angle_deg") is not None else "",
+                     f"yaw {_num(r.get('yaw_deg'), '.0f')}°" if r.get("yaw_deg") is not None
+                     else ""]
             cards.append(
                 f'<div class="card" id="new-{_e(key)}"><div class="pics">{pic}</div>'
                 f'<div class="title">{_e(r.get("scene", r.get("scene_hash")))} · object '
                 f'{_e(r.get("object_id"))}</div><div class="meta">'
-                f'{_e(_num(r.get("range_m"), ".1f"))} m · '
-                f'{_e(_num(r.get("los_angle_deg"), ".0f"))}° to the line of sight · yaw '
-                f'{_e(_num(r.get("yaw_deg"), ".0f"))}°</div><div class="meta">seed '
+                f'{_e(" · ".join(w for w in where if w))}</div><div class="meta">seed '
                 f'{_e(r.get("seed"))} · frame seed {_e(r.get("frame_seed", "-"))}</div></div>')
         lines.append('<div class="cards">' + "".join(cards) + "</div>")
     lines.append("</section>")
@@ -1001,16 +1010,16 @@ def comparison_html(comparison: dict, *, crops: dict[str, bytes] | None = None) 
             f"{_e(comparison.get('seed', '-'))}</p>",
             f'<div class="alert {_VERDICT_CLASS.get(worst, "plain")}"><div class="verdict">'
             + (f"{n_reg} of {len(pairs)} regressed" if n_reg else
-               f"{_e(worst[0].upper() + worst[1:])}") + "</div></div>"]
+               f"{_e(worst[0].upper() + worst[1:])}") + "</div>"
+            + "".join(f"<div>{_e(p.get('b'))} against {_e(p.get('a'))}</div>"
+                      for p in pairs if p.get("verdict") == "regressed") + "</div>"]
     rows = []
     for p in pairs:
         mc = p.get("mcnemar") or {}
         v = str(p.get("verdict", "?"))
         badge = f'<span class="badge {_VERDICT_CLASS.get(v, "")}">{_e(v)}</span>'
         rows.append([
-            f"<td>{_e(p.get('a'))}</td>", f"<td>{_e(p.get('b'))}</td>",
-            f'<td class="num">{_e(p.get("frames"))}</td>',
-            f'<td class="num">{_e(p.get("objects"))}</td>',
+            f"<td>{badge}</td>", f"<td>{_e(p.get('a'))}</td>", f"<td>{_e(p.get('b'))}</td>",
             f'<td class="num">{_e(p.get("misses_a"))} → {_e(p.get("misses_b"))}</td>',
             f'<td class="num">{_e(mc.get("newly_missed", "-"))} / '
             f'{_e(mc.get("newly_found", "-"))}</td>',
@@ -1019,11 +1028,13 @@ def comparison_html(comparison: dict, *, crops: dict[str, bytes] | None = None) 
             f'<td class="num">{_e(p.get("false_positives_a"))} → '
             f'{_e(p.get("false_positives_b"))}</td>',
             f'<td class="num">{_e(_interval(p.get("false_positives_per_frame")))}</td>',
-            f"<td>{badge}</td>"])
-    header = ["A", "B", "frames", "objects", "misses A → B", "newly missed / found",
-              "McNemar p", f"Δ misses per frame [{conf}]", "FPs A → B",
-              f"Δ FPs per frame [{conf}]", "verdict"]
-    body = ['<h2 id="summary">Summary</h2>', _table([_e(h) for h in header], rows, raw=True),
+            f'<td class="num">{_e(p.get("frames"))}</td>',
+            f'<td class="num">{_e(p.get("objects"))}</td>'])
+    header = ["verdict", "A", "B", "misses A → B", "newly missed / found", "McNemar p",
+              f"Δ misses per frame [{conf}]", "FPs A → B", f"Δ FPs per frame [{conf}]",
+              "frames", "objects"]
+    body = ['<h2 id="summary">Summary</h2>',
+            _table([_e(h) for h in header], rows, raw=True, cls="wrap"),
             f"<p class=\"sub\">Regressed: B misses significantly more (exact McNemar p &lt; "
             f"{_e(alpha)}) or the {_e(conf)} paired bootstrap interval of the change in false "
             "positives per frame lies above 0. Improved: the same on the other side, with "

@@ -470,16 +470,17 @@ def test_comparison_page():
     assert "runs/y:2.0&more against runs/x:2.0" in p.title
     assert "2.0&more" not in text and "s<1>" not in text and "s&lt;1&gt;" in text
     assert "1 of 2 regressed" in p.text
-    summary = next(t for t in p.tables if t and t[0][0] == "A")
-    assert [r[-1] for r in summary[1:]] == ["regressed", "no significant change"]
-    assert summary[1][6] == "0.0312" and summary[1][4] == "1 → 3"
-    assert summary[1][5] == "2 / 0"
+    summary = next(t for t in p.tables if t and t[0][0] == "verdict")
+    assert [r[0] for r in summary[1:]] == ["regressed", "no significant change"]
+    assert summary[1][1:6] == ["runs/x:2.0", "runs/y:2.0&more", "1 → 3", "2 / 0", "0.0312"]
+    assert summary[2][5] == "1"
     assert "+0.250 [+0.000, +0.500]" in p.text  # the change in misses per frame
     assert "0.167 [0.030, 0.560]" in p.text  # a Wilson interval
     assert "- [-, -]" in p.text  # NaN (None) values shown as "-"
     cards = {img["card"]: img for img in p.images}
     assert set(cards) == {"new-h1-0-2"} and decode(cards["new-h1-0-2"]["src"])[0] == crop
     assert "no crop" in p.text and "B misses no object that A finds." in p.text
+    assert "25.0 m" in p.text and "-°" not in p.text  # absent angles are left out
     for _, name, value in p.attrs:
         if name in ("src", "href"):
             assert value.startswith(("#", DATA_PNG)), value
