@@ -170,9 +170,11 @@ def _cmd_compare(args: argparse.Namespace) -> int:
             atomic_write_bytes(args.sheet, cv2.imencode(".png", sheet)[1].tobytes())
             print(f"sheet of {len(missed)} newly missed objects: {Path(args.sheet)}")
     if args.html:
-        from reports.html import comparison_html
+        from harness.compare import parse_ref
+        from reports.html import comparison_html, run_crops
 
-        atomic_write_text(args.html, comparison_html(result.to_dict()))
+        crops = run_crops(parse_ref(args.b).run)
+        atomic_write_text(args.html, comparison_html(result.to_dict(), crops=crops))
     return result.exit_code
 
 

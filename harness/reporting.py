@@ -124,10 +124,18 @@ def _named_panel(run: Path, prefix: str, labels: list[str]) -> dict | None:
 
 
 def report_run(run_dir: str | Path) -> Path:
-    """Write the report of a run, whatever its experiment kind; return its path."""
+    """Write the report of a run, whatever its experiment kind, and its self-contained
+    ``report.html``; return the path of ``report.md``."""
+    from reports.html import write_run_html
+
+    path = _report(Path(run_dir))
+    write_run_html(run_dir)
+    return path
+
+
+def _report(run: Path) -> Path:
     from reports.edges import write_corners_report, write_edges_report
 
-    run = Path(run_dir)
     manifest = _manifest(run)
     if not (run / "results.csv").exists():
         raise FileNotFoundError(f"no results.csv in {run} (run `harness run` first)")
