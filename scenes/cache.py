@@ -15,6 +15,7 @@ from __future__ import annotations
 import hashlib
 import os
 import shutil
+import tokenize
 import zipfile
 import zlib
 from collections.abc import Callable, Iterator
@@ -26,9 +27,10 @@ from scenes.frame import Frame, FrameFormatError, load_frame, save_frame
 from scenes.spec import SceneSpec
 from scenes.store import cache_dir
 
-#: Everything a damaged entry can raise while being read: it then counts as a miss.
+#: Everything a damaged entry can raise while being read: it then counts as a miss. (A
+#: bit flip in an array header reaches numpy's header parser: tokenize and syntax errors.)
 _READ_ERRORS = (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, zlib.error,
-                FrameFormatError)
+                FrameFormatError, tokenize.TokenError, SyntaxError, TypeError)
 
 
 @dataclass(frozen=True)
@@ -130,7 +132,7 @@ class FrameCache:
                 stale = self.key(spec) != base.name
                 out.append(EntryStatus(base.name, True, "stale (other renderer code)"
                                        if stale else ""))
-            except (*_READ_ERRORS, TypeError) as exc:
+            except _READ_ERRORS as exc:
                 out.append(EntryStatus(base.name, False, f"{type(exc).__name__}: {exc}"))
                 if remove:
                     for suffix in (".npz", ".json"):
