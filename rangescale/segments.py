@@ -11,9 +11,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from skimage.measure import label
 
 
 @dataclass(frozen=True)
@@ -95,32 +95,44 @@ def extract_segments(edges: ArrayLike, orientation: ArrayLike, magnitude: ArrayL
     theta = ang[rows, cols]
     m = mag[rows, cols]
     h, w = e.shape
-    parts = []
-    for offset in (0.0, 0.5):
+    # Every (binning, bin) is labelled in one call per binning: scikit-image labels
+    # 8-connected regions of equal value, so a pixel joins only neighbours of its own bin.
+    # Regions are then put in a fixed order (binning, bin, then OpenCV's scan order: the
+    # first 2 x 2 block a region touches), the order per-bin OpenCV labelling gave, so
+    # that the segments, and everything built on them, do not depend on the labeller.
+    block = (rows // 2) * ((w + 1) // 2) + cols // 2
+    img = np.zeros((h, w), np.int32)
+    labs, keys = [], []
+    count = 0
+    for o, offset in enumerate((0.0, 0.5)):
         b = (np.mod(theta + np.pi + offset * 2 * np.pi / bins, 2 * np.pi)
              * (bins / (2 * np.pi))).astype(np.int64) % bins
-        for k in np.unique(b):
-            sel = b == k
-            if np.count_nonzero(sel) < min_pixels:
-                continue
-            img = np.zeros((h, w), np.uint8)
-            img[rows[sel], cols[sel]] = 1
-            n, labels = cv2.connectedComponents(img, connectivity=8, ltype=cv2.CV_32S)
-            lab = labels[rows[sel], cols[sel]]
-            parts.append(_fit(lab, n, cols[sel].astype(np.float64),
-                              rows[sel].astype(np.float64), theta[sel], m[sel], min_pixels,
-                              max_thickness))
-    parts = [p for p in parts if p is not None]
-    if not parts:
-        return _empty()
-    return Segments(*(np.concatenate([getattr(p, f) for p in parts])
-                      for f in Segments.__dataclass_fields__))
+        img[rows, cols] = b + 1
+        lab = label(img, background=0, connectivity=2)[rows, cols] - 1
+        n = int(lab.max()) + 1
+        first = np.full(n, np.iinfo(np.int64).max)
+        np.minimum.at(first, lab, block)
+        region_bin = np.empty(n, np.int64)
+        region_bin[lab] = b
+        keys.append((np.full(n, o), region_bin, first))
+        labs.append(lab + count)
+        count += n
+    order = np.lexsort(tuple(np.concatenate(k) for k in zip(*keys, strict=True))[::-1])
+    rank = np.empty(count, np.int64)
+    rank[order] = np.arange(count)
+    # Pixels stay in raster order within each region, so every per-region sum adds the
+    # same numbers in the same order as a per-bin labelling would.
+    seg = _fit(rank[np.concatenate(labs)], count, np.tile(cols.astype(np.float64), 2),
+               np.tile(rows.astype(np.float64), 2), np.tile(theta, 2), np.tile(m, 2),
+               min_pixels, max_thickness)
+    return _empty() if seg is None else seg
 
 
 def _fit(lab, n, x, y, theta, m, min_pixels, max_thickness) -> Segments | None:
+    """Moments of the ``n`` regions ``lab`` (0 .. n-1) of the pixels (x, y); the regions
+    that are large and thin enough, as segments in label order."""
     count = np.bincount(lab, minlength=n).astype(np.float64)
     keep = count >= min_pixels
-    keep[0] = False
     if not keep.any():
         return None
     sx, sy = np.bincount(lab, x, n), np.bincount(lab, y, n)
@@ -145,13 +157,67 @@ def _fit(lab, n, x, y, theta, m, min_pixels, max_thickness) -> Segments | None:
         return None
     s, co = np.bincount(lab, np.sin(theta), n), np.bincount(lab, np.cos(theta), n)
     strength = np.bincount(lab, m, n) / c
-    with np.errstate(invalid="ignore"):  # labels with no pixels left are dropped below
-        length = hi - lo + 1.0
-        mid = 0.5 * (hi + lo)
+    length = hi - lo + 1.0
+    mid = 0.5 * (hi + lo)
     centre = np.stack([mx + mid * ux, my + mid * uy], 1)
     return Segments(centre[keep], np.stack([ux, uy], 1)[keep], np.arctan2(s, co)[keep],
                     length[keep], thickness[keep], count[keep].astype(np.int64),
                     strength[keep])
+
+
+def unique_sorted(keys: NDArray[np.int64]) -> NDArray[np.int64]:
+    """``np.unique`` of a 1-D integer array by sorting (numpy 2's hashing ``unique`` is
+    many times slower on a few hundred thousand keys)."""
+    k = np.sort(keys)
+    return k[np.r_[True, k[1:] != k[:-1]]] if k.size else k
+
+
+def pairs_within(points: NDArray[np.float64], reach: NDArray[np.float64],
+                 ) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """Ordered pairs ``(a, b)``, ``a != b``, with ``|p_a - p_b|**2 <= reach[a]**2``.
+
+    The pairs come sorted by ``a``, then ``b``, as ``cKDTree.query_ball_point`` lists
+    them, and the test is the one it makes (squared distance against squared radius);
+    but no Python list is built per point. One ``query_pairs`` call at the 90th
+    percentile of ``reach`` (arrays, in C) finds the pairs of the common short reaches;
+    only the points of longer reach are queried one by one. Both searches use a radius
+    a hair larger than needed, and the exact test is made here, so which search found
+    a pair does not matter.
+    """
+    import itertools
+
+    from scipy.spatial import cKDTree
+
+    n = len(points)
+    if n < 2:
+        z = np.zeros(0, np.intp)
+        return z, z
+    tree = cKDTree(points)
+    x, y = np.ascontiguousarray(points[:, 0]), np.ascontiguousarray(points[:, 1])
+    r2 = reach * reach
+
+    def dist2(a, b):
+        dx, dy = x.take(a) - x.take(b), y.take(a) - y.take(b)
+        return dx * dx + dy * dy
+
+    r0 = float(np.quantile(reach, 0.9))
+    p = tree.query_pairs(r0 * (1 + 1e-9), output_type="ndarray").astype(np.intp)
+    p0, p1 = p[:, 0], p[:, 1]
+    d2 = dist2(p0, p1)  # symmetric: one distance serves both directions
+    fwd, bwd = d2 <= r2.take(p0), d2 <= r2.take(p1)
+    a_parts, b_parts = [p0[fwd], p1[bwd]], [p1[fwd], p0[bwd]]
+    far = np.flatnonzero(reach > r0)
+    if far.size:
+        hits = tree.query_ball_point(points[far], reach[far] * (1 + 1e-9), return_sorted=False)
+        count = np.fromiter(map(len, hits), np.intp, far.size)
+        fa = np.repeat(far, count)
+        fb = np.fromiter(itertools.chain.from_iterable(hits), np.intp, int(count.sum()))
+        ok = (dist2(fa, fb) <= r2.take(fa)) & (fa != fb)
+        a_parts.append(fa[ok])
+        b_parts.append(fb[ok])
+    a, b = np.concatenate(a_parts), np.concatenate(b_parts)
+    key = unique_sorted(a * n + b)
+    return key // n, key % n
 
 
 def _empty() -> Segments:
@@ -177,18 +243,14 @@ def merge_collinear(seg: Segments, *, angle_tolerance_deg: float = 10.0,
         return seg
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
-    from scipy.spatial import cKDTree
 
     # A continuation starts near where the other ends; the allowed gap grows with the
     # shorter segment (a long straight edge interrupted by clutter is still one edge).
     ends = seg.endpoints().reshape(-1, 2)
     reach = max_gap + max_offset + gap_fraction * np.repeat(seg.length, 2)
-    tree = cKDTree(ends)
-    hits = tree.query_ball_point(ends, reach)
-    a = np.repeat(np.arange(len(ends)), [len(h) for h in hits])
-    b = np.concatenate([np.asarray(h, dtype=np.intp) for h in hits]) if len(a) else a
+    a, b = pairs_within(ends, reach)
     sa, sb = a // 2, b // 2
-    key = np.unique((sa * n + sb)[sa < sb])  # 1-D keys: far faster than unique rows
+    key = unique_sorted((sa * n + sb)[sa < sb])
     if key.size:
         i, j = key // n, key % n
         tol = np.radians(angle_tolerance_deg)
