@@ -23,9 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.spatial import cKDTree
-
-from rangescale.segments import Segments, extract_segments, merge_collinear
+from rangescale.segments import Segments, _pairs_within, extract_segments, merge_collinear
 
 
 @dataclass(frozen=True)
@@ -189,18 +187,13 @@ def find_ordnance(edges: ArrayLike, orientation: ArrayLike, range_m: ArrayLike, 
     seg, seg_r, w_exp = seg.take(keep), seg_r[keep], w_exp[keep]
     if len(seg) < 2:
         return Candidates()
-    # Partners lie within a side's length plus the widest allowed separation.
-    radius = seg.length + cues.width_tolerance[1] * w_exp
-    tree = cKDTree(seg.centre)
-    pairs = []
-    for i, js in enumerate(tree.query_ball_point(seg.centre, radius)):
-        js = np.asarray(js, dtype=np.intp)
-        js = js[js > i]
-        if js.size:
-            pairs.append(np.stack([np.full(js.size, i), js], 1))
-    if not pairs:
+    # Partners lie within a side's length plus the widest allowed separation; each pair
+    # once (i < j), in the order (i, j) sorts.
+    i, j = _pairs_within(seg.centre, seg.length + cues.width_tolerance[1] * w_exp)
+    keep = i < j
+    if not keep.any():
         return Candidates()
-    ij = np.concatenate(pairs)
+    ij = np.stack([i[keep], j[keep]], 1)
     cand = _pair_candidates(seg, ij, r_map, fx, cues)
     if not len(cand):
         return cand

@@ -82,18 +82,21 @@ def extract_segments(edges: ArrayLike, orientation: ArrayLike, magnitude: ArrayL
     Segments
     """
     e = np.asarray(edges, dtype=bool)
-    ang = np.asarray(orientation, dtype=np.float64)
+    ang = np.asarray(orientation)
     if e.ndim != 2 or ang.shape != e.shape:
         raise ValueError(f"`edges` and `orientation` must be 2-D of one shape, got {e.shape} "
                          f"and {ang.shape}")
     if int(bins) != bins or bins < 4:
         raise ValueError(f"`bins` must be an integer >= 4, got {bins!r}")
-    mag = np.ones(e.shape) if magnitude is None else np.asarray(magnitude, dtype=np.float64)
+    mag = None if magnitude is None else np.asarray(magnitude)
+    if mag is not None and mag.shape != e.shape:
+        raise ValueError(f"`magnitude` must have the shape of `edges` {e.shape}, got "
+                         f"{mag.shape}")
     rows, cols = np.nonzero(e)
     if rows.size == 0:
         return _empty()
-    theta = ang[rows, cols]
-    m = mag[rows, cols]
+    # Only the edge pixels are converted (float32 -> float64 is exact).
+    theta = ang[rows, cols].astype(np.float64)
     h, w = e.shape
     # Every (binning, bin) is labelled in one call per binning: scikit-image labels
     # 8-connected regions of equal value, so a pixel joins only neighbours of its own bin.
@@ -102,29 +105,38 @@ def extract_segments(edges: ArrayLike, orientation: ArrayLike, magnitude: ArrayL
     # that the segments, and everything built on them, do not depend on the labeller.
     block = (rows // 2) * ((w + 1) // 2) + cols // 2
     img = np.zeros((h, w), np.int32)
-    labs, keys = [], []
+    pixels, labs, keys = [], [], []
     count = 0
     for o, offset in enumerate((0.0, 0.5)):
         b = (np.mod(theta + np.pi + offset * 2 * np.pi / bins, 2 * np.pi)
              * (bins / (2 * np.pi))).astype(np.int64) % bins
         img[rows, cols] = b + 1
         lab = label(img, background=0, connectivity=2)[rows, cols] - 1
-        n = int(lab.max()) + 1
+        # Most regions are specks; drop them before any moment is summed.
+        big = np.bincount(lab) >= min_pixels
+        sel = np.flatnonzero(big[lab])
+        n = int(big.sum())
+        lab = (np.cumsum(big) - 1)[lab[sel]]
         first = np.full(n, np.iinfo(np.int64).max)
-        np.minimum.at(first, lab, block)
+        np.minimum.at(first, lab, block[sel])
         region_bin = np.empty(n, np.int64)
-        region_bin[lab] = b
+        region_bin[lab] = b[sel]
         keys.append((np.full(n, o), region_bin, first))
+        pixels.append(sel)
         labs.append(lab + count)
         count += n
+    if count == 0:
+        return _empty()
     order = np.lexsort(tuple(np.concatenate(k) for k in zip(*keys, strict=True))[::-1])
     rank = np.empty(count, np.int64)
     rank[order] = np.arange(count)
     # Pixels stay in raster order within each region, so every per-region sum adds the
     # same numbers in the same order as a per-bin labelling would.
-    seg = _fit(rank[np.concatenate(labs)], count, np.tile(cols.astype(np.float64), 2),
-               np.tile(rows.astype(np.float64), 2), np.tile(theta, 2), np.tile(m, 2),
-               min_pixels, max_thickness)
+    pix = np.concatenate(pixels)
+    r, c = rows.take(pix), cols.take(pix)
+    m = np.ones(pix.size) if mag is None else mag[r, c].astype(np.float64)
+    seg = _fit(rank[np.concatenate(labs)], count, c.astype(np.float64), r.astype(np.float64),
+               theta.take(pix), m, min_pixels, max_thickness)
     return _empty() if seg is None else seg
 
 
@@ -165,24 +177,29 @@ def _fit(lab, n, x, y, theta, m, min_pixels, max_thickness) -> Segments | None:
                     strength[keep])
 
 
-def unique_sorted(keys: NDArray[np.int64]) -> NDArray[np.int64]:
-    """``np.unique`` of a 1-D integer array by sorting (numpy 2's hashing ``unique`` is
-    many times slower on a few hundred thousand keys)."""
+def _unique_sorted(keys: NDArray[np.int64]) -> NDArray[np.int64]:
+    """``np.unique`` of a 1-D integer array, by sorting (numpy 2's hashing ``unique`` is
+    some twenty times slower on a few hundred thousand keys)."""
     k = np.sort(keys)
     return k[np.r_[True, k[1:] != k[:-1]]] if k.size else k
 
 
-def pairs_within(points: NDArray[np.float64], reach: NDArray[np.float64],
-                 ) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+def _pairs_within(points: NDArray[np.float64], reach: NDArray[np.float64], *,
+                  group: NDArray[np.intp] | None = None, n_groups: int = 0,
+                  ) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
     """Ordered pairs ``(a, b)``, ``a != b``, with ``|p_a - p_b|**2 <= reach[a]**2``.
 
-    The pairs come sorted by ``a``, then ``b``, as ``cKDTree.query_ball_point`` lists
-    them, and the test is the one it makes (squared distance against squared radius);
-    but no Python list is built per point. One ``query_pairs`` call at the 90th
-    percentile of ``reach`` (arrays, in C) finds the pairs of the common short reaches;
-    only the points of longer reach are queried one by one. Both searches use a radius
-    a hair larger than needed, and the exact test is made here, so which search found
-    a pair does not matter.
+    Sorted by ``a``, then ``b``, as ``cKDTree.query_ball_point`` lists them, and with
+    the test it makes (squared distance against squared radius), but without a Python
+    list per point: one ``query_pairs`` call (arrays, in C) at the 97th percentile of
+    ``reach`` serves the common short reaches, and only the points of longer reach are
+    queried one by one. Both searches use a radius a hair larger than needed and the
+    exact test is made here, so which search found a pair does not matter.
+
+    With ``group`` (values in ``0 .. n_groups - 1``, read cyclically), pairs whose groups
+    are neither equal nor adjacent may be left out; every other pair is returned. The
+    groups are laid out as bands far apart in one tree, each band also holding a copy
+    of the previous group's points, so one search still does it all.
     """
     import itertools
 
@@ -192,31 +209,41 @@ def pairs_within(points: NDArray[np.float64], reach: NDArray[np.float64],
     if n < 2:
         z = np.zeros(0, np.intp)
         return z, z
-    tree = cKDTree(points)
     x, y = np.ascontiguousarray(points[:, 0]), np.ascontiguousarray(points[:, 1])
     r2 = reach * reach
+    source = np.arange(n)
+    where = points
+    if group is not None and n_groups >= 3:
+        band = float(np.ptp(y)) + 2 * float(reach.max()) + 1.0
+        shifted = np.stack([x, y - y.min() + group * band], 1)
+        shadow = np.stack([x, y - y.min() + (group + 1) % n_groups * band], 1)
+        where = np.concatenate([shifted, shadow])
+        source = np.r_[source, source]
+    tree = cKDTree(where)
 
     def dist2(a, b):
         dx, dy = x.take(a) - x.take(b), y.take(a) - y.take(b)
         return dx * dx + dy * dy
 
-    r0 = float(np.quantile(reach, 0.9))
-    p = tree.query_pairs(r0 * (1 + 1e-9), output_type="ndarray").astype(np.intp)
+    r0 = float(np.quantile(reach, 0.97))
+    p = source.take(tree.query_pairs(r0 * (1 + 1e-9), output_type="ndarray"))
     p0, p1 = p[:, 0], p[:, 1]
     d2 = dist2(p0, p1)  # symmetric: one distance serves both directions
     fwd, bwd = d2 <= r2.take(p0), d2 <= r2.take(p1)
     a_parts, b_parts = [p0[fwd], p1[bwd]], [p1[fwd], p0[bwd]]
-    far = np.flatnonzero(reach > r0)
+    far = np.flatnonzero(reach.take(source) > r0)  # virtual points of long reach
     if far.size:
-        hits = tree.query_ball_point(points[far], reach[far] * (1 + 1e-9), return_sorted=False)
+        hits = tree.query_ball_point(where[far], reach.take(source[far]) * (1 + 1e-9),
+                                     return_sorted=False)
         count = np.fromiter(map(len, hits), np.intp, far.size)
-        fa = np.repeat(far, count)
-        fb = np.fromiter(itertools.chain.from_iterable(hits), np.intp, int(count.sum()))
-        ok = (dist2(fa, fb) <= r2.take(fa)) & (fa != fb)
+        fa = source.take(np.repeat(far, count))
+        fb = source.take(np.fromiter(itertools.chain.from_iterable(hits), np.intp,
+                                     int(count.sum())))
+        ok = dist2(fa, fb) <= r2.take(fa)
         a_parts.append(fa[ok])
         b_parts.append(fb[ok])
     a, b = np.concatenate(a_parts), np.concatenate(b_parts)
-    key = unique_sorted(a * n + b)
+    key = _unique_sorted((a * n + b)[a != b])
     return key // n, key % n
 
 
@@ -248,12 +275,17 @@ def merge_collinear(seg: Segments, *, angle_tolerance_deg: float = 10.0,
     # shorter segment (a long straight edge interrupted by clutter is still one edge).
     ends = seg.endpoints().reshape(-1, 2)
     reach = max_gap + max_offset + gap_fraction * np.repeat(seg.length, 2)
-    a, b = pairs_within(ends, reach)
+    # Only segments whose gradient directions agree within the tolerance can join, so
+    # the search runs within and between neighbouring direction bins of that width.
+    tol = np.radians(angle_tolerance_deg)
+    n_groups = int(2 * np.pi // (1.01 * tol))  # bins a little wider than the tolerance
+    group = (np.floor((seg.normal_angle + np.pi) / (2 * np.pi) * n_groups).astype(np.intp)
+             % max(n_groups, 1))
+    a, b = _pairs_within(ends, reach, group=np.repeat(group, 2), n_groups=n_groups)
     sa, sb = a // 2, b // 2
-    key = unique_sorted((sa * n + sb)[sa < sb])
+    key = _unique_sorted((sa * n + sb)[sa < sb])
     if key.size:
         i, j = key // n, key % n
-        tol = np.radians(angle_tolerance_deg)
         dn = np.abs(np.angle(np.exp(1j * (seg.normal_angle[i] - seg.normal_angle[j]))))
         d = seg.centre[j] - seg.centre[i]
         normal_i = np.stack([-seg.direction[i, 1], seg.direction[i, 0]], 1)
