@@ -5,10 +5,13 @@ per pixel with the range to the scene, ``sigma = K / R``, so that features are f
 one size in the world. Range comes from stereo (:func:`stereo_match`), holes are filled by
 nearest-neighbour propagation (:func:`fill_holes`), responses come from a small bank of
 Gaussian scales interpolated per pixel (:class:`ScaleBank`), gradients are normalised by
-sigma, and Canny (:func:`canny`) and Foerstner (:func:`foerstner`) follow.
+sigma, and Canny (:func:`canny`) and Foerstner (:func:`foerstner`) follow. Ordnance of
+known size is recognised from the edges and range (:func:`find_ordnance`; all the
+recognizer's pieces are in :mod:`rangescale.recognition`).
 
 Pure numpy / scipy / OpenCV / scikit-image; no rendering and no files. Images are
-converted with ``skimage.util.img_as_float32`` and filtered in float32.
+converted with ``skimage.util.img_as_float32`` and filtered in float32. Points are
+(x, y) = (column, row) throughout.
 """
 
 from rangescale.baselines import (
@@ -23,10 +26,24 @@ from rangescale.camera import (
     disparity_from_range,
     range_from_disparity,
 )
-from rangescale.corners import detect_corners, foerstner
+from rangescale.corners import Corners, Foerstner, detect_corners, foerstner
 from rangescale.edges import EdgeResult, canny, detect_edges
 from rangescale.holes import FILL_METHODS, fill_holes
 from rangescale.lindeberg import lindeberg_scale
+from rangescale.recognition import (
+    SMALL_BOMB_SIZE,
+    Candidates,
+    Chains,
+    Cues,
+    Salience,
+    Segments,
+    chain_salience,
+    extract_segments,
+    find_ordnance,
+    link_edges,
+    merge_collinear,
+    merge_duplicates,
+)
 from rangescale.scale import (
     Gradient,
     ScaleBank,
@@ -39,25 +56,39 @@ from rangescale.stereo import Disparity, stereo_match, stereo_metrics
 
 __all__ = [
     "FILL_METHODS",
+    "SMALL_BOMB_SIZE",
+    "Candidates",
+    "Chains",
+    "Corners",
+    "Cues",
     "Disparity",
     "EdgeResult",
+    "Foerstner",
     "Gradient",
     "PinholeCamera",
+    "Salience",
     "ScaleBank",
     "ScaleMap",
+    "Segments",
     "StereoRig",
     "baseline_edges",
     "canny",
+    "chain_salience",
     "detect_corners",
     "detect_edges",
     "difference_of_gaussians",
     "disparity_from_range",
+    "extract_segments",
     "fill_holes",
+    "find_ordnance",
     "foerstner",
     "gaussian_gradient",
     "gradient_magnitude",
     "lindeberg_scale",
+    "link_edges",
     "marr_hildreth",
+    "merge_collinear",
+    "merge_duplicates",
     "range_from_disparity",
     "scale_from_range",
     "smooth",

@@ -7,6 +7,8 @@ junctions and are cut out; what remains are simple paths and cycles, ordered by 
 depth-first traversal (``scipy.sparse.csgraph.depth_first_order``) from a virtual root
 linked to one end of each. Connected junction pixels form chains of their own, so the
 chains cover every edge pixel exactly once.
+
+Points are (x, y) = (column, row), as everywhere in :mod:`rangescale.recognition`.
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ class Chains:
     Attributes
     ----------
     rows, cols : (P,) int
-        Pixel coordinates in chain order.
+        Pixel coordinates in chain order (``cols`` is x, ``rows`` is y).
     start : (K + 1,) int
         Offsets of the chains in ``rows`` / ``cols``.
     junction : (K,) bool
@@ -52,10 +54,10 @@ class Chains:
         """Chain index of every pixel, in chain order."""
         return np.repeat(np.arange(len(self)), self.sizes)
 
-    def chain(self, k: int) -> NDArray[np.intp]:
-        """(n, 2) ordered (row, col) of chain ``k``."""
+    def xy(self, k: int) -> NDArray[np.intp]:
+        """(n, 2) ordered (x, y) = (column, row) of the pixels of chain ``k``."""
         s = slice(self.start[k], self.start[k + 1])
-        return np.stack([self.rows[s], self.cols[s]], 1)
+        return np.stack([self.cols[s], self.rows[s]], 1)
 
     def sample(self, image: ArrayLike) -> NDArray:
         """Values of ``image`` along the chains (in chain order)."""
@@ -93,6 +95,22 @@ def link_edges(edges: ArrayLike) -> Chains:
     Chains
         Every edge pixel in exactly one chain; path chains are ordered end to end
         (cycles from their first pixel round).
+
+    See Also
+    --------
+    rangescale.salience.chain_salience : length, strength and straightness per chain.
+    skimage.measure.label : connected regions without order or junction splitting.
+
+    Examples
+    --------
+    A T splits into three paths and the junction pixel:
+
+    >>> e = np.zeros((7, 7), bool); e[5, :] = True; e[:5, 3] = True
+    >>> chains = link_edges(e)
+    >>> sorted(chains.sizes.tolist()), int(chains.junction.sum())
+    ([1, 3, 3, 5], 1)
+    >>> chains.xy(int(np.argmax(chains.junction))).tolist()
+    [[3, 5]]
     """
     e = np.asarray(edges, dtype=bool)
     if e.ndim != 2:

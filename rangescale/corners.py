@@ -1,18 +1,61 @@
-"""Foerstner-Guelch corners at a constant or per-pixel scale (paper section 7)."""
+"""Foerstner-Guelch corners at a constant or per-pixel scale (paper section 7).
+
+Points are (x, y) = (column, row), as in OpenCV, :class:`rangescale.PinholeCamera` and the
+recognizer (:mod:`rangescale.recognition`); images are indexed ``image[y, x]``.
+"""
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from skimage.feature import peak_local_max
 
-from rangescale._validate import as_image, as_sigma, border_code
+from rangescale._validate import as_image, as_sigma, border_code, positive
 from rangescale.scale import ScaleBank, filter_at
 
 #: Default integration (window) scale as a multiple of the derivative scale.
 WINDOW_RATIO = 1.0
 #: Default ``w_min`` of :func:`detect_corners` as a multiple of the image's median ``w``.
 W_MIN_MEDIAN_FACTOR = 5.0
+
+
+@dataclass(frozen=True)
+class Foerstner:
+    """Foerstner's two measures at every pixel (see :func:`foerstner`).
+
+    Attributes
+    ----------
+    w : (H, W) ndarray of float32
+        Precision ``2 det N / tr N`` (0 where ``tr N = 0``).
+    q : (H, W) ndarray of float32
+        Roundness ``4 det N / tr(N)**2`` in [0, 1] (0 where ``tr N = 0``).
+    """
+
+    w: NDArray[np.float32]
+    q: NDArray[np.float32]
+
+
+@dataclass(frozen=True)
+class Corners:
+    """Detected corners, strongest (largest ``w``) first; arrays of length N.
+
+    Attributes
+    ----------
+    xy : (N, 2) ndarray of intp
+        (x, y) = (column, row) of each corner: ``image[xy[:, 1], xy[:, 0]]`` samples an
+        image there.
+    w, q : (N,) ndarray of float32
+        Foerstner precision and roundness at each corner.
+    """
+
+    xy: NDArray[np.intp]
+    w: NDArray[np.float32]
+    q: NDArray[np.float32]
+
+    def __len__(self) -> int:
+        return len(self.w)
 
 
 def _structure_tensor(img: NDArray[np.float32], sigma: float, window: float,
@@ -25,7 +68,7 @@ def _structure_tensor(img: NDArray[np.float32], sigma: float, window: float,
 
 def foerstner(image: ArrayLike, sigma: float | ArrayLike = 1.0, *,
               bank: ScaleBank | None = None, window_sigma: float | None = None,
-              mode: str = "nearest") -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+              mode: str = "nearest") -> Foerstner:
     """Foerstner precision ``w`` and roundness ``q`` from normalised derivatives.
 
     Parameters
@@ -45,24 +88,51 @@ def foerstner(image: ArrayLike, sigma: float | ArrayLike = 1.0, *,
 
     Returns
     -------
-    w, q : (H, W) ndarrays of float32
-        ``w = 2 det N / tr N`` (as in the paper; scikit-image's ``w`` is ``det / tr``) and
-        ``q = 4 det N / tr(N)**2`` in [0, 1], with ``N`` the windowed matrix of products
-        of the normalised derivatives ``sigma * dI/dx``, ``sigma * dI/dy``. Both are 0
-        where ``tr N = 0``.
+    Foerstner
+        ``w`` and ``q``, (H, W) float32 each.
+
+    See Also
+    --------
+    detect_corners : corners as local maxima of ``w``.
+    skimage.feature.corner_foerstner : the same measures at one scale, with ``w`` halved.
+
+    Notes
+    -----
+    With the derivatives normalised by their scale, ``Ix = sigma dI/dx`` and
+    ``Iy = sigma dI/dy`` (Gaussian derivative kernels of
+    :func:`rangescale.scale.gaussian_kernels`), and ``G`` the Gaussian window::
+
+        N = [[G * Ix**2,  G * Ix Iy],
+             [G * Ix Iy,  G * Iy**2]]
+        w = 2 det N / tr N        (the paper's; scikit-image's ``w`` is det / tr)
+        q = 4 det N / tr(N)**2    = 1 - ((Nxx - Nyy)**2 + 4 Nxy**2) / tr(N)**2
+
+    ``N`` is positive semi-definite, so ``det N >= 0`` and ``0 <= q <= 1``; only a
+    negative ``det N`` left by float32 rounding where ``N`` has rank one (a straight
+    edge) is set to 0. Both measures are 0 where ``tr N = 0``.
+
+    References
+    ----------
+    .. [1] W. Foerstner and E. Guelch, "A fast operator for detection and precise
+           location of distinct points, corners and centres of circular features",
+           ISPRS Intercommission Workshop, Interlaken, 1987.
+    .. [2] C. F. Olson, "Adaptive-scale filtering and feature detection using range
+           data", IEEE TPAMI 22(9), 2000.
 
     Examples
     --------
-    >>> img = np.zeros((10, 10)); img[2:8, 2:8] = 1
-    >>> w, q = foerstner(img, 1.0)
-    >>> bool(q.max() <= 1.0 + 1e-6)
-    True
+    A straight edge has one gradient direction (``q`` near 0); a corner has two:
+
+    >>> img = np.zeros((16, 16)); img[4:12, 4:12] = 1
+    >>> f = foerstner(img, 1.0)
+    >>> bool(f.q[8, 4] < 0.05), bool(f.q[4, 4] > 0.5)
+    (True, True)
     """
     img = as_image(image)
     sig = as_sigma(sigma, img.shape)
     border = border_code(mode)
-    if window_sigma is not None and not (np.isfinite(window_sigma) and window_sigma > 0):
-        raise ValueError(f"`window_sigma` must be positive, got {window_sigma!r}")
+    if window_sigma is not None:
+        window_sigma = positive(window_sigma, "window_sigma")
 
     def window(s: float) -> float:
         return WINDOW_RATIO * s if window_sigma is None else float(window_sigma)
@@ -79,19 +149,20 @@ def foerstner(image: ArrayLike, sigma: float | ArrayLike = 1.0, *,
             for acc, part in zip((nxx, nxy, nyy), _structure_tensor(img, s, window(s), border),
                                  strict=True):
                 acc += weights[n] * part
-    det = nxx * nyy - nxy * nxy
+    # A rank-one N (a straight edge) can come out with det slightly below 0 in float32.
+    det = np.maximum(nxx * nyy - nxy * nxy, 0.0)
     tr = nxx + nyy
     ok = tr > 1e-12
     safe = np.where(ok, tr, 1.0)
     w = np.where(ok, 2.0 * det / safe, 0.0).astype(np.float32)
-    q = np.where(ok, np.clip(4.0 * det / (safe * safe), 0.0, 1.0), 0.0).astype(np.float32)
-    return w, q
+    q = np.where(ok, 4.0 * det / (safe * safe), 0.0).astype(np.float32)
+    return Foerstner(w, q)
 
 
 def detect_corners(image: ArrayLike, sigma: float | ArrayLike = 1.0, *, q_min: float = 0.5,
                    w_min: float | None = None, min_distance: int = 3,
                    bank: ScaleBank | None = None, window_sigma: float | None = None,
-                   mode: str = "nearest") -> NDArray[np.intp]:
+                   mode: str = "nearest") -> Corners:
     """Foerstner corners: local maxima of ``w`` with ``q >= q_min`` and ``w > w_min``.
 
     Parameters
@@ -108,20 +179,36 @@ def detect_corners(image: ArrayLike, sigma: float | ArrayLike = 1.0, *, q_min: f
 
     Returns
     -------
-    corners : (N, 2) ndarray of intp
-        (row, col) of each corner, strongest first.
+    Corners
+        (x, y) = (column, row) positions with their ``w`` and ``q``, strongest first.
+
+    See Also
+    --------
+    foerstner : the measures ``w`` and ``q`` at every pixel.
+    skimage.feature.peak_local_max : the local-maximum search.
+
+    Examples
+    --------
+    The four corners of a rectangle (rows 4-11, columns 3-13), found on its corner
+    pixels:
+
+    >>> img = np.zeros((16, 17)); img[4:12, 3:14] = 1
+    >>> c = detect_corners(img, 1.0)
+    >>> sorted(map(tuple, c.xy.tolist()))
+    [(3, 4), (3, 11), (13, 4), (13, 11)]
     """
-    if not 0.0 <= q_min <= 1.0:
-        raise ValueError(f"`q_min` must be between 0 and 1, got {q_min!r}")
-    if int(min_distance) != min_distance or min_distance < 1:
-        raise ValueError(f"`min_distance` must be a positive integer, got {min_distance!r}")
-    w, q = foerstner(image, sigma, bank=bank, window_sigma=window_sigma, mode=mode)
+    q_min = positive(q_min, "q_min", allow_zero=True, maximum=1.0)
+    min_distance = positive(min_distance, "min_distance", integer=True)
+    if w_min is not None:
+        w_min = positive(w_min, "w_min", allow_zero=True)
+    f = foerstner(image, sigma, bank=bank, window_sigma=window_sigma, mode=mode)
     if w_min is None:
-        w_min = W_MIN_MEDIAN_FACTOR * float(np.median(w))
-    elif not np.isfinite(w_min) or w_min < 0:
-        raise ValueError(f"`w_min` must be non-negative, got {w_min!r}")
-    score = np.where((q >= q_min) & (w > w_min), w, 0.0)
+        w_min = W_MIN_MEDIAN_FACTOR * float(np.median(f.w))
+    score = np.where((f.q >= q_min) & (f.w > w_min), f.w, 0.0)
     if not score.any():
-        return np.empty((0, 2), np.intp)
-    return peak_local_max(score, min_distance=int(min_distance), threshold_abs=0.0,
-                          exclude_border=False).astype(np.intp)
+        return Corners(np.empty((0, 2), np.intp), np.empty(0, np.float32),
+                       np.empty(0, np.float32))
+    rc = peak_local_max(score, min_distance=int(min_distance), threshold_abs=0.0,
+                        exclude_border=False).astype(np.intp)
+    return Corners(np.ascontiguousarray(rc[:, ::-1]), f.w[rc[:, 0], rc[:, 1]],
+                   f.q[rc[:, 0], rc[:, 1]])

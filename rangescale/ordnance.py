@@ -5,56 +5,91 @@ range ``R`` it appears about ``w = fx D / R`` pixels wide and at most ``fx L / R
 One cue set, the same for every smoothing method:
 
 1. straight edge segments (:func:`rangescale.segments.extract_segments`), with those
-   that continue one another joined (:func:`rangescale.segments.merge_collinear`);
-2. pairs of segments that are nearly parallel, with antiparallel gradients (both pointing
-   out of the body or both into it), whose lines lie ``w`` apart within
-   ``width_tolerance`` (``w`` from the range at the pair's midpoint);
-3. that overlap along their direction over a length between ``min_aspect * w`` and
-   ``(1 + length_tolerance) * fx L / R``;
-4. whose interior (the band between them) is nearly free of other edges (a painted body
-   is smooth; clutter between two texture edges is not);
-5. scored by edge support: the overlapping length's share of the segments' lengths times
-   their mean strength, and duplicates (candidates of one object) merged, best first.
+   that continue one another joined (:func:`rangescale.segments.merge_collinear`); only
+   segments at least ``min_side * w`` long (``w`` at the segment's centre) and no
+   farther than ``max_range`` are used;
+2. pairs of segments whose centres lie within the first one's length plus
+   ``width_tolerance[1] * w`` of each other, whose directions are parallel within
+   ``angle_tolerance_deg`` and whose gradients are antiparallel within the same
+   tolerance, both pointing out of the body or both into it;
+3. whose lines lie ``width_tolerance[0] * w`` to ``width_tolerance[1] * w`` apart, with
+   ``w`` from the range at the candidate's centre (the middle of the overlap, halfway
+   between the lines);
+4. that overlap along their common axis over a length between ``min_aspect * w`` and
+   ``(1 + length_tolerance) * fx L / R``, at a centre no farther than ``max_range``;
+5. whose interior (a 9 x 5 grid over the middle 80% of the length and the inner 60% of
+   the width) holds at most ``max_interior_edges`` edge pixels (a painted body is
+   smooth; clutter between two texture edges is not);
+6. scored ``coverage * strength * min(overlap / w, 10)``: the overlap's share of the
+   longer side, the two sides' mean gradient magnitude, and the aspect ratio of the
+   overlap capped at 10 (longer bodies are not preferred without end);
+7. duplicates merged, best first (:func:`merge_duplicates`).
+
+Points are (x, y) = (column, row) pixel coordinates; axis angles are
+``atan2(dy, dx)`` modulo pi.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import KW_ONLY, dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from rangescale._validate import positive
 from rangescale.segments import Segments, _pairs_within, extract_segments, merge_collinear
+
+#: Length and diameter (m) of the small bomb of the paper's Table 1 scenes, the preset
+#: of :meth:`Cues.small_bomb`.
+SMALL_BOMB_SIZE = (1.9, 0.23)
 
 
 @dataclass(frozen=True)
 class Cues:
-    """Tolerances of the recognizer (see the module docstring).
+    """The sought body's size and the recognizer's tolerances (see :mod:`.ordnance`).
+
+    ``length`` and ``diameter`` have no default: the cues are only meaningful for a
+    stated object. :meth:`small_bomb` gives the paper's object.
 
     Attributes
     ----------
     length, diameter : float
         The sought body's size in metres.
     width_tolerance : tuple of float
-        Allowed separation of the two sides, as multiples of ``fx D / R``.
+        Allowed separation of the two sides, ``(low, high)`` multiples of ``fx D / R``.
     angle_tolerance_deg : float
-        Allowed deviation from parallel (and of the gradients from antiparallel).
+        Allowed deviation of the sides from parallel, and of their gradients from
+        antiparallel. Duplicates are merged at twice this angle (:func:`merge_duplicates`).
     min_aspect : float
-        Shortest overlap, as a multiple of the expected width.
+        Shortest overlap of the sides, as a multiple of the expected width.
     length_tolerance : float
         Longest overlap, as a fraction above ``fx L / R``.
     min_side : float
-        Shortest segment used, as a multiple of the expected width at its range.
+        Shortest segment used, as a multiple of the expected width at its centre.
     max_interior_edges : float
-        Largest fraction of edge pixels inside the band between the sides.
+        Largest fraction of edge pixels among the samples of the band between the sides.
     max_range : float
-        Candidates farther than this (metres) are not sought.
+        Segments and candidates farther than this (metres) are not used.
     merge_distance : float
-        Candidates whose centres are closer than this many expected widths, with axes
-        within the angle tolerance, describe one object; the best is kept.
+        Candidates closer than this many expected widths (or half the better one's
+        length, if that is more) to a better one, with axes within twice the angle
+        tolerance, are its duplicates.
+
+    Examples
+    --------
+    >>> Cues(length=1.2, diameter=0.1).min_aspect
+    1.5
+    >>> Cues.small_bomb() == Cues(length=1.9, diameter=0.23)
+    True
+    >>> Cues()
+    Traceback (most recent call last):
+    ...
+    TypeError: Cues.__init__() missing 2 required positional arguments: 'length' and 'diameter'
     """
 
-    length: float = 1.9
-    diameter: float = 0.23
+    length: float
+    diameter: float
+    _: KW_ONLY
     width_tolerance: tuple[float, float] = (0.5, 1.5)
     angle_tolerance_deg: float = 12.0
     min_aspect: float = 1.5
@@ -67,25 +102,46 @@ class Cues:
     def __post_init__(self) -> None:
         for name in ("length", "diameter", "angle_tolerance_deg", "min_aspect", "max_range",
                      "merge_distance"):
-            v = getattr(self, name)
-            if not (np.isfinite(v) and v > 0):
-                raise ValueError(f"`{name}` must be positive, got {v!r}")
-        lo, hi = self.width_tolerance
-        if not 0 < lo < hi:
+            positive(getattr(self, name), name)
+        for name in ("length_tolerance", "min_side"):
+            positive(getattr(self, name), name, allow_zero=True)
+        positive(self.max_interior_edges, "max_interior_edges", allow_zero=True, maximum=1.0)
+        try:
+            lo, hi = (float(v) for v in self.width_tolerance)
+        except (TypeError, ValueError):
+            raise TypeError(f"`width_tolerance` must be a pair of numbers, got "
+                            f"{self.width_tolerance!r}") from None
+        if not 0 < lo < hi < np.inf:
             raise ValueError(f"`width_tolerance` must be (low, high) with 0 < low < high, "
                              f"got {self.width_tolerance!r}")
-        if not 0 <= self.max_interior_edges <= 1:
-            raise ValueError(f"`max_interior_edges` must be in [0, 1], got "
-                             f"{self.max_interior_edges!r}")
+        object.__setattr__(self, "width_tolerance", (lo, hi))
+
+    @classmethod
+    def small_bomb(cls, **tolerances) -> Cues:
+        """Cues for the 1.9 m x 0.23 m small bomb of the Table 1 scenes
+        (:data:`SMALL_BOMB_SIZE`); keyword arguments override the tolerances."""
+        length, diameter = SMALL_BOMB_SIZE
+        return cls(length, diameter, **tolerances)
 
 
 @dataclass(frozen=True)
 class Candidates:
     """Recognised candidates, best first; arrays of length N.
 
-    ``centre`` (N, 2) and ``ends`` (N, 2, 2) are (x, y) pixel coordinates; ``axis_angle``
-    is the axis direction in radians (modulo pi); ``width`` the measured separation and
-    ``expected_width`` ``fx D / R`` in pixels; ``range_m`` the range at the centre.
+    Attributes
+    ----------
+    centre : (N, 2) ndarray
+        (x, y) pixel position of the middle of the body.
+    ends : (N, 2, 2) ndarray
+        (x, y) of the two ends of the overlap of the sides, along the axis.
+    axis_angle : (N,) ndarray
+        Axis direction ``atan2(dy, dx)`` in radians, in [0, pi).
+    score : (N,) ndarray
+        Edge support (see :mod:`rangescale.ordnance`, step 6).
+    width, expected_width : (N,) ndarray
+        Measured separation of the sides and ``fx D / R``, in pixels.
+    range_m : (N,) ndarray
+        Range at the centre, in metres.
     """
 
     centre: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2)))
@@ -100,11 +156,13 @@ class Candidates:
         return len(self.score)
 
     def take(self, index) -> Candidates:
+        """The candidates at ``index`` (an index array or boolean mask), in its order."""
         return Candidates(*(np.asarray(getattr(self, f))[index]
                             for f in self.__dataclass_fields__))
 
     @staticmethod
     def concatenate(parts: list[Candidates]) -> Candidates:
+        """All candidates of ``parts``, best first (ties keep the order of ``parts``)."""
         parts = [p for p in parts if len(p)]
         if not parts:
             return Candidates()
@@ -113,6 +171,8 @@ class Candidates:
         return out.take(np.argsort(-out.score, kind="stable"))
 
     def to_records(self) -> list[dict]:
+        """One JSON-ready dict per candidate (``x``, ``y``, ``axis_deg``, ``ends``, ...);
+        ``ends`` are rounded to 0.01 px."""
         return [{"x": float(self.centre[i, 0]), "y": float(self.centre[i, 1]),
                  "axis_deg": float(np.degrees(self.axis_angle[i])),
                  "ends": self.ends[i].round(2).tolist(), "score": float(self.score[i]),
@@ -121,6 +181,7 @@ class Candidates:
 
     @staticmethod
     def from_records(records: list[dict]) -> Candidates:
+        """The inverse of :meth:`to_records`."""
         if not records:
             return Candidates()
         return Candidates(
@@ -141,7 +202,7 @@ def _sample(image: NDArray, xy: NDArray) -> NDArray:
 
 
 def find_ordnance(edges: ArrayLike, orientation: ArrayLike, range_m: ArrayLike, fx: float, *,
-                  magnitude: ArrayLike | None = None, cues: Cues | None = None,
+                  magnitude: ArrayLike | None = None, cues: Cues,
                   segments: Segments | None = None) -> Candidates:
     """Candidate positions of a body of known size, from edges and range.
 
@@ -149,33 +210,60 @@ def find_ordnance(edges: ArrayLike, orientation: ArrayLike, range_m: ArrayLike, 
     ----------
     edges : (H, W) array_like of bool
     orientation : (H, W) array_like
-        Gradient direction in radians.
+        Gradient direction in radians, as :attr:`rangescale.EdgeResult.orientation`.
     range_m : (H, W) array_like
         Range in metres at every pixel (holes filled).
     fx : float
         Focal length in pixels.
     magnitude : (H, W) array_like, optional
-        Gradient magnitude, for the score.
-    cues : Cues, optional
-        Size of the body and tolerances.
+        Gradient magnitude, for the score (1 everywhere if not given).
+    cues : Cues
+        Size of the body and tolerances (required: there is no default object).
     segments : Segments, optional
-        Precomputed segments of ``edges``.
+        Precomputed (merged) segments of ``edges``; ``orientation`` and ``magnitude``
+        are then not read.
 
     Returns
     -------
     Candidates
         Best first, duplicates merged.
+
+    See Also
+    --------
+    rangescale.segments.extract_segments, rangescale.segments.merge_collinear :
+        the segments.
+    merge_duplicates : pooling the candidates of several methods.
+
+    Notes
+    -----
+    The cues are listed in the docstring of :mod:`rangescale.ordnance`.
+
+    Examples
+    --------
+    A dark bar of 8 x 60 px (rows 56-63, columns 60-119) is a 0.23 m x 1.73 m body
+    broadside at 20.1 m (fx = 700); its sides are found on the bar's outermost rows:
+
+    >>> from rangescale import detect_edges
+    >>> img = np.full((120, 200), 0.6); img[56:64, 60:120] = 0.2
+    >>> res = detect_edges(img, 1.0)
+    >>> r = np.full(img.shape, 700 * 0.23 / 8)
+    >>> cand = find_ordnance(res.edges, res.orientation, r, 700.0,
+    ...                      magnitude=res.magnitude, cues=Cues.small_bomb())
+    >>> len(cand), cand.centre[0].tolist(), float(cand.width[0]), float(cand.axis_angle[0])
+    (1, [89.0, 59.5], 7.0, 0.0)
     """
-    cues = cues or Cues()
+    if not isinstance(cues, Cues):
+        raise TypeError(f"`cues` must be a Cues, got {type(cues).__name__}")
     e = np.asarray(edges, dtype=bool)
     r_map = np.asarray(range_m, dtype=np.float64)
+    if e.ndim != 2:
+        raise ValueError(f"`edges` must be 2-D, got shape {e.shape}")
     if r_map.shape != e.shape:
         raise ValueError(f"`range_m` must have the shape of `edges` {e.shape}, got "
                          f"{r_map.shape}")
     if not np.isfinite(r_map).all() or (r_map <= 0).any():
         raise ValueError("`range_m` must be finite and positive everywhere (fill its holes)")
-    if not (np.isfinite(fx) and fx > 0):
-        raise ValueError(f"`fx` must be positive, got {fx!r}")
+    fx = positive(fx, "fx")
     if segments is None:
         segments = merge_collinear(extract_segments(e, orientation, magnitude))
     seg = segments
@@ -270,11 +358,38 @@ def _interior_ok(edges: NDArray, cand: Candidates, cues: Cues, samples: int = 9)
     return np.flatnonzero(frac <= cues.max_interior_edges)
 
 
-def merge_duplicates(cand: Candidates, cues: Cues | None = None) -> Candidates:
-    """Keep the best of each group of candidates describing one object (greedy, best
-    first): centres within ``merge_distance`` expected widths (or the longer one's half
-    length) and axes within the angle tolerance."""
-    cues = cues or Cues()
+def merge_duplicates(cand: Candidates, cues: Cues) -> Candidates:
+    """Keep the best of each group of candidates describing one object.
+
+    Greedy, best first: a candidate is dropped when a better one already kept lies
+    within ``max(merge_distance * expected_width, length / 2)`` of it (both of the kept
+    one) and their axes differ by at most twice ``angle_tolerance_deg``.
+
+    Parameters
+    ----------
+    cand : Candidates
+    cues : Cues
+
+    Returns
+    -------
+    Candidates
+        The kept candidates, best first.
+
+    See Also
+    --------
+    find_ordnance : merges its own candidates so.
+    Candidates.concatenate : pool several methods' candidates first.
+
+    Examples
+    --------
+    >>> c = Candidates(np.array([[10.0, 10.0]]), np.array([[[0.0, 10.0], [20.0, 10.0]]]),
+    ...                np.zeros(1), np.ones(1), np.full(1, 8.0), np.full(1, 8.0),
+    ...                np.full(1, 20.0))
+    >>> len(merge_duplicates(Candidates.concatenate([c, c]), Cues.small_bomb()))
+    1
+    """
+    if not isinstance(cues, Cues):
+        raise TypeError(f"`cues` must be a Cues, got {type(cues).__name__}")
     if not len(cand):
         return cand
     order = np.argsort(-cand.score, kind="stable")

@@ -15,22 +15,85 @@ turns faster per pixel, so dividing by the step's world length makes it range-fr
 
 from __future__ import annotations
 
+from dataclasses import dataclass, fields
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from rangescale._validate import positive
 from rangescale.chains import Chains
 
 
-def chain_salience(chains: Chains, magnitude: ArrayLike, orientation: ArrayLike,
-                   range_m: ArrayLike, fx: float) -> dict[str, NDArray[np.float64]]:
-    """Salience measures of every chain (arrays of length ``len(chains)``).
+@dataclass(frozen=True)
+class Salience:
+    """Salience measures of K chains; (K,) float arrays (see the module docstring).
 
-    Returns ``length_px``, ``length_m``, ``strength_px``, ``strength_m``, ``curvature_px``,
-    ``curvature_m`` (NaN for chains of fewer than 3 pixels and junction clusters) and
-    ``range_m`` (median range along the chain).
+    Attributes
+    ----------
+    length_px, length_m : (K,) ndarray
+        Length in pixels and in metres.
+    strength_px, strength_m : (K,) ndarray
+        Gradient magnitude summed over the pixel length and over the world length.
+    curvature_px, curvature_m : (K,) ndarray
+        Mean change of gradient direction per pixel and per metre (rad); NaN for chains
+        of fewer than 3 pixels and for junction clusters.
+    range_m : (K,) ndarray
+        Median range along the chain.
     """
-    if not (np.isfinite(fx) and fx > 0):
-        raise ValueError(f"`fx` must be positive, got {fx!r}")
+
+    length_px: NDArray[np.float64]
+    length_m: NDArray[np.float64]
+    strength_px: NDArray[np.float64]
+    strength_m: NDArray[np.float64]
+    curvature_px: NDArray[np.float64]
+    curvature_m: NDArray[np.float64]
+    range_m: NDArray[np.float64]
+
+    def __len__(self) -> int:
+        return len(self.length_px)
+
+    def to_dict(self) -> dict[str, NDArray[np.float64]]:
+        """The measures by name, in field order (for tables)."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+def chain_salience(chains: Chains, magnitude: ArrayLike, orientation: ArrayLike,
+                   range_m: ArrayLike, fx: float) -> Salience:
+    """Salience measures of every chain.
+
+    Parameters
+    ----------
+    chains : Chains
+        From :func:`rangescale.chains.link_edges`.
+    magnitude, orientation : (H, W) array_like
+        Gradient magnitude and direction (radians) of the edge map the chains came from.
+    range_m : (H, W) array_like
+        Range in metres; finite and positive on the chains.
+    fx : float
+        Focal length in pixels.
+
+    Returns
+    -------
+    Salience
+        Arrays of length ``len(chains)``.
+
+    See Also
+    --------
+    rangescale.chains.link_edges : the chains.
+
+    Examples
+    --------
+    A straight 20-pixel line at 8 m seen with fx = 512 is 20 * 8 / 512 m long, and not
+    curved:
+
+    >>> from rangescale.chains import link_edges
+    >>> e = np.zeros((5, 30), bool); e[2, 5:25] = True
+    >>> s = chain_salience(link_edges(e), np.ones(e.shape), np.zeros(e.shape),
+    ...                    np.full(e.shape, 8.0), 512.0)
+    >>> float(s.length_px[0]), float(s.length_m[0]), float(s.curvature_m[0])
+    (20.0, 0.3125, 0.0)
+    """
+    fx = positive(fx, "fx")
     r = chains.sample(range_m).astype(np.float64)
     if not np.isfinite(r).all() or (r <= 0).any():
         raise ValueError("`range_m` must be finite and positive on the chains (fill holes)")
@@ -70,6 +133,5 @@ def chain_salience(chains: Chains, magnitude: ArrayLike, orientation: ArrayLike,
     order = np.lexsort((r, label))
     mid = chains.start[:-1] + chains.sizes // 2
     median_r = r[order][np.minimum(mid, n - 1)] if n else np.zeros(0)
-    return {"length_px": per_chain(weight), "length_m": per_chain(world),
-            "strength_px": per_chain(m * weight), "strength_m": per_chain(m * world),
-            "curvature_px": curv_px, "curvature_m": curv_m, "range_m": median_r}
+    return Salience(per_chain(weight), per_chain(world), per_chain(m * weight),
+                    per_chain(m * world), curv_px, curv_m, median_r)

@@ -4,7 +4,11 @@ Edge pixels are grouped by gradient direction (with polarity) into line-support 
 as in LSD: pixels whose direction falls in the same bin and that touch (8-connected) form
 one region; a region that is thin along its principal axis is a segment. Two binnings
 offset by half a bin keep a line whose direction sits on a bin border whole in one of them.
-Everything is vectorised: OpenCV labels the regions, ``np.bincount`` sums their moments.
+Everything is vectorised: scikit-image labels the regions of all bins of a binning at
+once, ``np.bincount`` sums their moments, and k-d tree searches that return arrays find
+the segments that continue one another.
+
+Points are (x, y) = (column, row), as everywhere in :mod:`rangescale.recognition`.
 """
 
 from __future__ import annotations
@@ -14,6 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from skimage.measure import label
+
+from rangescale._validate import positive
 
 
 @dataclass(frozen=True)
@@ -54,6 +60,7 @@ class Segments:
         return np.stack([self.centre - half, self.centre + half], axis=1)
 
     def take(self, index) -> Segments:
+        """The segments at ``index`` (an index array or boolean mask), in its order."""
         return Segments(*(getattr(self, f)[index] for f in self.__dataclass_fields__))
 
 
@@ -80,14 +87,39 @@ def extract_segments(edges: ArrayLike, orientation: ArrayLike, magnitude: ArrayL
     Returns
     -------
     Segments
+        Ordered by binning, then bin, then the position of the region's first pixel
+        (in 2 x 2 blocks, row-major: the order of ``cv2.connectedComponents``).
+
+    See Also
+    --------
+    merge_collinear : join the pieces of one line.
+    rangescale.ordnance.find_ordnance : pairs of segments as candidates.
+    skimage.measure.label : the region labelling.
+
+    Examples
+    --------
+    The top and bottom sides of a bright rectangle (rows 40-59, columns 30-169), on the
+    rows just outside it, with their gradients pointing into it:
+
+    >>> from rangescale import detect_edges
+    >>> img = np.zeros((100, 200)); img[40:60, 30:170] = 1
+    >>> res = detect_edges(img, 1.0)
+    >>> seg = merge_collinear(extract_segments(res.edges, res.orientation))
+    >>> sides = seg.take(seg.length > 100)
+    >>> sides = sides.take(np.argsort(sides.centre[:, 1]))
+    >>> sides.centre[:, 1].round().tolist(), np.degrees(sides.normal_angle).round().tolist()
+    ([39.0, 60.0], [90.0, -90.0])
     """
     e = np.asarray(edges, dtype=bool)
     ang = np.asarray(orientation)
     if e.ndim != 2 or ang.shape != e.shape:
         raise ValueError(f"`edges` and `orientation` must be 2-D of one shape, got {e.shape} "
                          f"and {ang.shape}")
-    if int(bins) != bins or bins < 4:
+    bins = positive(bins, "bins", integer=True)
+    if bins < 4:
         raise ValueError(f"`bins` must be an integer >= 4, got {bins!r}")
+    min_pixels = positive(min_pixels, "min_pixels", integer=True)
+    max_thickness = positive(max_thickness, "max_thickness")
     mag = None if magnitude is None else np.asarray(magnitude)
     if mag is not None and mag.shape != e.shape:
         raise ValueError(f"`magnitude` must have the shape of `edges` {e.shape}, got "
@@ -257,14 +289,42 @@ def merge_collinear(seg: Segments, *, angle_tolerance_deg: float = 10.0,
                     gap_fraction: float = 1.0) -> Segments:
     """Join segments that continue one another into longer segments.
 
-    Two segments join when their gradient directions agree within the tolerance, each
-    one's centre lies within ``max_offset`` px (plus 5% of their distance) of the other's
-    line, and the gap between
-    their ends along the line is at most ``max_gap + gap_fraction * shorter length`` px
-    (overlaps count as no gap). Groups
-    are the connected components of that relation (``scipy.sparse.csgraph``); each group
-    is refitted as one segment through its members' end points, weighted by support.
+    Parameters
+    ----------
+    seg : Segments
+    angle_tolerance_deg : float
+        Largest difference of the two gradient directions (polarity kept).
+    max_offset : float
+        Largest distance (px) of either centre from the other's line, plus 5% of their
+        separation along the first one's direction (for a slight bend).
+    max_gap : float
+        Largest gap (px) between their ends along the line, plus ``gap_fraction`` times
+        the shorter one's length; overlaps count as no gap.
+    gap_fraction : float
+
+    Returns
+    -------
+    Segments
+        ``seg`` itself when nothing joins; otherwise one segment per group.
+
+    See Also
+    --------
+    extract_segments : the segments.
+
+    Notes
+    -----
+    Candidates are the pairs with an end of one within ``max_gap + max_offset +
+    gap_fraction * L`` of an end of the other, ``L`` the length of the segment whose end
+    it is; they join when the three tests above hold. Groups are the connected
+    components of that relation (``scipy.sparse.csgraph``); each group is refitted as
+    one segment through its members' end points, weighted by support (thickness: the
+    support-weighted RMS of the members' offsets from the group's line and their own
+    thicknesses).
     """
+    angle_tolerance_deg = positive(angle_tolerance_deg, "angle_tolerance_deg")
+    max_offset = positive(max_offset, "max_offset", allow_zero=True)
+    max_gap = positive(max_gap, "max_gap", allow_zero=True)
+    gap_fraction = positive(gap_fraction, "gap_fraction", allow_zero=True)
     n = len(seg)
     if n < 2:
         return seg

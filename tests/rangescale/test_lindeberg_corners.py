@@ -3,6 +3,7 @@ import pytest
 from scipy import ndimage as ndi
 
 from rangescale import ScaleBank, canny, detect_corners, foerstner, lindeberg_scale
+from rangescale.scale import gaussian_kernels
 
 
 @pytest.mark.parametrize("sigma_blur", [1.3, 1.6, 2.0, 2.5, 2.8])
@@ -23,26 +24,75 @@ def test_lindeberg_map_is_inside_the_bank_and_feeds_canny(camera_image):
     assert canny(camera_image, s, bank=bank).any()
 
 
+def _correlate_replicate(img: np.ndarray, kx: np.ndarray, ky: np.ndarray) -> np.ndarray:
+    """Separable correlation (kx along columns, ky along rows) with replicated borders,
+    by explicit sums in float64: the hand computation the detector is checked against."""
+    r = len(kx) // 2
+    p = np.pad(img.astype(np.float64), r, mode="edge")
+    h, w = img.shape
+    rows = sum(float(kx[i]) * p[:, i:i + w] for i in range(len(kx)))
+    return sum(float(ky[i]) * rows[i:i + h, :] for i in range(len(ky)))
+
+
+def test_foerstner_w_and_q_match_a_hand_computation_of_n(rng):
+    img = rng.random((9, 11))
+    sigma = 1.0
+    g, dg = (k.astype(np.float64) for k in gaussian_kernels(sigma))
+    ix = sigma * _correlate_replicate(img, dg, g)
+    iy = sigma * _correlate_replicate(img, g, dg)
+    nxx, nxy, nyy = (_correlate_replicate(p, g, g) for p in (ix * ix, ix * iy, iy * iy))
+    det, tr = nxx * nyy - nxy**2, nxx + nyy
+    f = foerstner(img.astype(np.float32), sigma)
+    np.testing.assert_allclose(f.w, 2 * det / tr, rtol=1e-4, atol=1e-6)
+    np.testing.assert_allclose(f.q, 4 * det / tr**2, rtol=1e-4, atol=1e-5)
+    # The paper's w is twice scikit-image's det / tr on the same tensor.
+    assert not np.allclose(f.w, det / tr, rtol=1e-2)
+    # q in [0, 1] follows from the formula (N is positive semi-definite), no clipping:
+    # the hand values, computed without any, lie there, and so do the detector's.
+    q_hand = 4 * det / tr**2
+    assert q_hand.min() > 0 and q_hand.max() <= 1 + 1e-12
+    assert f.q.min() >= 0 and f.q.max() <= 1 + 1e-6
+
+
+def test_foerstner_q_is_one_at_an_isotropic_point_and_zero_on_a_straight_edge():
+    yy, xx = np.mgrid[:31, :31]
+    blob = np.exp(-((xx - 15.0) ** 2 + (yy - 15.0) ** 2) / (2 * 3.0**2))
+    f = foerstner(blob, 2.0)
+    assert f.q[15, 15] == pytest.approx(1.0, abs=1e-4)  # Nxx = Nyy, Nxy = 0 by symmetry
+    step = np.zeros((20, 20))
+    step[:, 10:] = 1.0
+    f = foerstner(step, 1.0)
+    assert f.q[10, 9] == pytest.approx(0.0, abs=1e-6)  # rank one: one gradient direction
+    assert f.w[10, 9] == pytest.approx(0.0, abs=1e-6)
+    assert f.q.dtype == np.float32 and f.w.dtype == np.float32
+
+
 def test_foerstner_square_corners_at_the_right_pixels():
-    img = np.zeros((40, 40))
-    img[10:30, 10:30] = 1.0
+    img = np.zeros((40, 46))
+    img[10:30, 12:40] = 1.0  # rows 10-29, columns 12-39
+    expected = [(12, 10), (12, 29), (39, 10), (39, 29)]  # (x, y)
     corners = detect_corners(img, 1.0)
-    assert sorted(map(tuple, corners.tolist())) == [(10, 10), (10, 29), (29, 10), (29, 29)]
+    assert sorted(map(tuple, corners.xy.tolist())) == expected
+    assert np.all(np.diff(corners.w) <= 0)  # strongest first
+    assert np.all(corners.q >= 0.5)
+    np.testing.assert_array_equal(corners.w, foerstner(img, 1.0).w[corners.xy[:, 1],
+                                                                   corners.xy[:, 0]])
     corners = detect_corners(img, np.full(img.shape, 1.0))
-    assert len(corners) == 4
+    assert sorted(map(tuple, corners.xy.tolist())) == expected
+    # Transposing the image swaps x and y.
+    corners_t = detect_corners(img.T, 1.0)
+    assert sorted(map(tuple, corners_t.xy[:, ::-1].tolist())) == expected
 
 
 def test_foerstner_measures():
     img = np.zeros((40, 40))
     img[10:30, 10:30] = 1.0
-    w, q = foerstner(img, 2.0)
-    assert q.min() >= 0 and q.max() <= 1
-    assert q[20, 10] < 0.05  # straight edge: one gradient direction
-    assert q[11, 11] > 0.5  # corner: two directions
-    # Paper's w is twice scikit-image's det/tr on the same tensor.
-    assert np.all(w >= 0)
-    blank_w, blank_q = foerstner(np.zeros((16, 16)), 1.0)
-    assert not blank_w.any() and not blank_q.any()
+    f = foerstner(img, 2.0)
+    assert f.q[20, 10] < 0.05  # straight edge: one gradient direction
+    assert f.q[11, 11] > 0.5  # corner: two directions
+    blank = foerstner(np.zeros((16, 16)), 1.0)
+    assert not blank.w.any() and not blank.q.any()
+    assert len(detect_corners(np.zeros((16, 16)), 1.0)) == 0
 
 
 def test_corner_bad_input():
@@ -52,5 +102,9 @@ def test_corner_bad_input():
         detect_corners(np.zeros((8, 8)), min_distance=0)
     with pytest.raises(ValueError, match="window_sigma"):
         foerstner(np.zeros((8, 8)), window_sigma=-1)
+    with pytest.raises(ValueError, match="w_min"):
+        detect_corners(np.zeros((8, 8)), w_min=-1.0)
+    with pytest.raises(TypeError, match="min_distance"):
+        detect_corners(np.zeros((8, 8)), min_distance=2.5)
     with pytest.raises(ValueError, match="gamma"):
         lindeberg_scale(np.zeros((8, 8)), gamma=-1)

@@ -1,66 +1,208 @@
-"""Recognition on clean rendered frames (ground-truth range: this tests the cues)."""
+"""The recognizer on scenes drawn with numpy / OpenCV (no renderer needed).
 
+A scene is a textured background with a range map (constant, or a ground plane seen by a
+tilted camera) and dark bodies drawn at the apparent size ``fx * D / R`` by
+``fx * L / R`` pixels that a body of the small-bomb preset has at its range.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import cv2
 import numpy as np
 import pytest
+from scipy import ndimage as ndi
 
-from harness.scoring import score_frame
-from rangescale import detect_edges, fill_holes, scale_from_range
-from rangescale.ordnance import Candidates, Cues, find_ordnance, merge_duplicates
+from rangescale import detect_edges, scale_from_range
+from rangescale.ordnance import SMALL_BOMB_SIZE, Candidates, Cues, find_ordnance, merge_duplicates
 from rangescale.segments import extract_segments, merge_collinear
-from scenes import NoiseSpec, ObjectSpec, SceneSpec
-from scenes.meshes import ORDNANCE_PRESETS
-from scenes.render import render
 
-BOMB = ORDNANCE_PRESETS["small_bomb"]
-CUES = Cues(length=BOMB.length, diameter=BOMB.diameter)
-
-
-def _recognise(frame):
-    r = fill_holes(frame.range, np.isfinite(frame.range))
-    sigma = scale_from_range(r, frame.rig["fx"] * 0.2 * BOMB.diameter).sigma
-    res = detect_edges(frame.left, sigma)
-    return find_ordnance(res.edges, res.orientation, r, frame.rig["fx"],
-                         magnitude=res.magnitude, cues=CUES)
+FX = 700.0
+SHAPE = (500, 750)
+CX, CY = 375.0, 250.0
+LENGTH, DIAMETER = SMALL_BOMB_SIZE
+CUES = Cues.small_bomb()
+HEIGHT, TILT = 1.5, np.radians(12.0)  # the ground-plane camera
 
 
-@pytest.mark.parametrize(("range_m", "yaw"), [(6.0, 80.0), (18.0, 100.0)])
-def test_finds_a_clean_item_near_and_far(range_m, yaw):
-    obj = ObjectSpec("ordnance", BOMB.length, BOMB.diameter, range_m, 5.0, yaw, "small_bomb")
-    frame = render(SceneSpec("ordnance", 21, noise=NoiseSpec(0.002, 0.0, 0.5), objects=(obj,)))
-    cand = _recognise(frame)
-    s = score_frame(cand, frame.instance, frame.records, frame.rig["fx"])
-    assert s.true_positives == 1, (range_m, len(cand))
-    assert s.false_positives <= 1
+def ground_range(shape=SHAPE) -> np.ndarray:
+    """Range (m) along each pixel's ray to flat ground ``HEIGHT`` below a camera tilted
+    ``TILT`` down; rays above the horizon get 200 m."""
+    v, u = np.mgrid[:shape[0], :shape[1]].astype(np.float64)
+    a, b = (u - CX) / FX, (v - CY) / FX
+    down = b * np.cos(TILT) + np.sin(TILT)
+    with np.errstate(divide="ignore"):
+        r = HEIGHT * np.sqrt(a * a + b * b + 1) / down
+    return np.where(down > 1e-3, np.minimum(r, 200.0), 200.0)
+
+
+def background(seed: int, shape=SHAPE) -> np.ndarray:
+    """Gravel-like clutter: blurred noise, sd 0.04 around 0.6."""
+    noise = ndi.gaussian_filter(np.random.default_rng(seed).normal(size=shape), 1.5)
+    return 0.6 + 0.04 * noise / noise.std()
+
+
+def draw_bar(img: np.ndarray, centre, axis_deg: float, length_px: float, width_px: float,
+             value: float = 0.25) -> None:
+    """A filled rotated rectangle, anti-aliased, at sub-pixel precision (in place)."""
+    (x, y), t = centre, np.radians(axis_deg)
+    u, n = np.array([np.cos(t), np.sin(t)]), np.array([-np.sin(t), np.cos(t)])
+    c = np.array([x, y])
+    quad = np.array([c + su * length_px / 2 * u + sn * width_px / 2 * n
+                     for su, sn in ((-1, -1), (1, -1), (1, 1), (-1, 1))])
+    mask = np.zeros(img.shape, np.float32)
+    cv2.fillConvexPoly(mask, np.rint(quad * 16).astype(np.int32), 1.0, cv2.LINE_AA, shift=4)
+    img[:] = img * (1 - mask) + value * mask
+
+
+def recognise(img, range_m, cues=CUES, sigma=None):
+    """Edges at the range-guided scale (K = fx D / 4, as the pipeline), then the cues."""
+    if sigma is None:
+        sigma = scale_from_range(range_m, FX * 0.25 * cues.diameter).sigma
+    res = detect_edges(img, sigma)
+    return find_ordnance(res.edges, res.orientation, range_m, FX, magnitude=res.magnitude,
+                         cues=cues)
+
+
+def axis_error_deg(cand: Candidates, axis_deg: float) -> np.ndarray:
+    d = np.degrees(cand.axis_angle) - axis_deg
+    return np.abs((d + 90.0) % 180.0 - 90.0)
+
+
+def hits(cand: Candidates, centre, axis_deg: float, width_px: float) -> np.ndarray:
+    """Candidates within half a body width of ``centre`` with the axis within 5 deg."""
+    near = np.linalg.norm(cand.centre - np.asarray(centre), axis=1) <= 0.5 * width_px
+    return near & (axis_error_deg(cand, axis_deg) <= 5.0)
+
+
+def place_on_ground(range_m: np.ndarray, range_wanted: float, column: float) -> tuple:
+    """The pixel in ``column`` whose range is nearest ``range_wanted``."""
+    row = int(np.argmin(np.abs(range_m[:, int(column)] - range_wanted)))
+    return (column, float(row)), float(range_m[row, int(column)])
+
+
+@pytest.mark.parametrize(("range_m", "axis_deg", "ground"),
+                         [(6.0, 80.0, False), (18.0, 100.0, False),
+                          (6.0, 10.0, True), (18.0, 170.0, True)])
+def test_finds_a_clean_item_near_and_far(range_m, axis_deg, ground):
+    img = background(seed=int(range_m) + 7 * ground)
+    if ground:
+        r_map = ground_range()
+        centre, range_m = place_on_ground(r_map, range_m, 330.0)
+    else:
+        r_map = np.full(SHAPE, range_m)
+        centre = (360.0, 240.0)
+    w, length = FX * DIAMETER / range_m, FX * LENGTH / range_m
+    draw_bar(img, centre, axis_deg, length, w)
+    cand = recognise(img, r_map)
+    ok = hits(cand, centre, axis_deg, w)
+    assert ok.sum() == 1, (len(cand), cand.centre, np.degrees(cand.axis_angle))
+    k = int(np.flatnonzero(ok)[0])
+    assert k == 0  # the item is the best candidate
+    assert cand.width[k] == pytest.approx(w, rel=0.2)
+    assert cand.expected_width[k] == pytest.approx(w, rel=0.05)
+    assert cand.range_m[k] == pytest.approx(range_m, rel=0.05)
+    assert len(cand) - ok.sum() <= 2  # few false positives in the clutter, all weaker
+    # The candidate's ends lie along the body, within its length.
+    span = np.linalg.norm(cand.ends[k, 1] - cand.ends[k, 0])
+    assert 0.6 * length <= span <= 1.05 * length
+
+
+def test_nothing_is_found_in_clutter_alone():
+    img = background(seed=3)
+    assert len(recognise(img, np.full(SHAPE, 8.0))) <= 1
+    assert len(recognise(img, ground_range())) <= 1
 
 
 def test_rejects_a_boulder():
-    rock = ObjectSpec("rock", 1.0, 0.6, 7.0, 0.0, 90.0)
-    frame = render(SceneSpec("ordnance", 22, noise=NoiseSpec(0.002, 0.0, 0.5), objects=(rock,)))
-    cand = _recognise(frame)
-    mask = frame.instance == 2
-    on_rock = mask[np.clip(np.rint(cand.centre[:, 1]).astype(int), 0, 499),
-                   np.clip(np.rint(cand.centre[:, 0]).astype(int), 0, 749)]
+    # A rock 1.0 m x 0.6 m at 7 m: edges as long as a bomb's, but far too wide apart.
+    img = background(seed=22)
+    r_map = np.full(SHAPE, 7.0)
+    axes = (int(FX * 1.0 / 7.0 / 2), int(FX * 0.6 / 7.0 / 2))
+    cv2.ellipse(img, (360, 250), axes, 15.0, 0, 360, 0.25, -1, cv2.LINE_AA)
+    cand = recognise(img, r_map)
+    on_rock = np.hypot(cand.centre[:, 0] - 360, cand.centre[:, 1] - 250) <= axes[0]
     assert not on_rock.any()
+    # The same rock drawn as a bomb-shaped bar of its size is rejected too, and a bar
+    # of the bomb's size in its place is found: the width cue, not the shape, decides.
+    img = background(seed=22)
+    draw_bar(img, (360, 250), 15.0, FX * 1.0 / 7.0, FX * 0.6 / 7.0)
+    assert not hits(recognise(img, r_map), (360, 250), 15.0, FX * 0.6 / 7.0).any()
+    img = background(seed=22)
+    draw_bar(img, (360, 250), 15.0, FX * 1.0 / 7.0, FX * DIAMETER / 7.0)
+    assert hits(recognise(img, r_map), (360, 250), 15.0, FX * DIAMETER / 7.0).sum() == 1
 
 
-def test_synthetic_bar_is_one_candidate_and_duplicates_merge():
-    img = np.full((200, 300), 0.6)
-    # A dark bar 8 x 60 px: at fx = 700 a 0.23 m x 1.9 m body seen broadside at 20 m.
-    img[96:104, 60:120] = 0.2
-    res = detect_edges(img, 1.0)
-    r = np.full(img.shape, 700 * 0.23 / 8.0)
-    cand = find_ordnance(res.edges, res.orientation, r, 700.0, cues=CUES)
-    assert len(cand) == 1
-    assert np.allclose(cand.centre[0], [90, 99.5], atol=2)
-    assert abs(np.degrees(cand.axis_angle[0]) % 180) < 3 or abs(
-        np.degrees(cand.axis_angle[0]) % 180 - 180) < 3
-    twice = merge_duplicates(Candidates.concatenate([cand, cand]), CUES)
-    assert len(twice) == 1
-    # Too wide for its range, or too long: no candidate.
-    assert not len(find_ordnance(res.edges, res.orientation, r * 3, 700.0, cues=CUES))
-    img[96:104, 60:240] = 0.2
-    res = detect_edges(img, 1.0)
-    assert not len(find_ordnance(res.edges, res.orientation, r, 700.0, cues=CUES))
+@pytest.mark.parametrize(("factor", "found"), [(0.35, False), (0.7, True), (1.3, True),
+                                                (2.0, False)])
+def test_width_tolerance_is_respected(factor, found):
+    # A bar `factor` times the expected width; the cues accept 0.5 to 1.5 times.
+    r = 12.0
+    w = FX * DIAMETER / r
+    img = background(seed=5)
+    draw_bar(img, (380, 250), 30.0, FX * LENGTH / r, factor * w)
+    r_map = np.full(SHAPE, r)
+    # One scale for every bar (fine enough for the thinnest), so that only the width
+    # differs between the cases.
+    assert hits(recognise(img, r_map, sigma=1.0), (380, 250), 30.0, w).any() == found
+    if not found:  # a tolerance that covers the bar accepts it
+        lo, hi = sorted((0.8 * factor, 1.25 * factor))
+        wide = dataclasses.replace(CUES, width_tolerance=(lo, hi))
+        assert hits(recognise(img, r_map, wide, sigma=1.0), (380, 250), 30.0, w).any()
+
+
+def test_too_long_a_body_is_rejected():
+    r = 15.0
+    img = background(seed=6)
+    draw_bar(img, (380, 250), 0.0, 2.0 * FX * LENGTH / r, FX * DIAMETER / r)
+    assert not hits(recognise(img, np.full(SHAPE, r)), (380, 250), 0.0,
+                    FX * DIAMETER / r).any()
+
+
+def test_duplicates_merge_and_separate_items_stay():
+    r = 10.0
+    w, length = FX * DIAMETER / r, FX * LENGTH / r
+    img = background(seed=8)
+    items = [((200.0, 150.0), 20.0), ((520.0, 330.0), 120.0)]
+    for centre, axis in items:
+        draw_bar(img, centre, axis, length, w)
+    r_map = np.full(SHAPE, r)
+    per_scale = [recognise(img, r_map, sigma=s) for s in (1.0, 2.0, 4.0)]
+    pooled = Candidates.concatenate(per_scale)
+    for centre, axis in items:  # each scale finds each item, so the pool has duplicates
+        assert hits(pooled, centre, axis, w).sum() >= 2
+    merged = merge_duplicates(pooled, CUES)
+    for centre, axis in items:
+        assert hits(merged, centre, axis, w).sum() == 1
+    assert np.all(np.diff(merged.score) <= 0)
+    assert len(merge_duplicates(Candidates.concatenate([merged, merged]), CUES)) == len(merged)
+
+
+def _one(x, y, axis_deg, score=1.0, length=60.0, width=8.0):
+    t = np.radians(axis_deg)
+    d = 0.5 * length * np.array([np.cos(t), np.sin(t)])
+    c = np.array([x, y], float)
+    return Candidates(c[None], np.stack([c - d, c + d])[None], np.array([np.mod(t, np.pi)]),
+                      np.array([score]), np.array([width]), np.array([width]),
+                      np.array([20.0]))
+
+
+def test_merge_duplicates_uses_twice_the_angle_tolerance_and_the_reach():
+    tol = CUES.angle_tolerance_deg
+    best = _one(100, 100, 10.0, score=2.0)
+    # Within 2 x tol of the better one's axis, and within its half length: merged.
+    assert len(merge_duplicates(Candidates.concatenate([best, _one(110, 100, 10 + 1.9 * tol)]),
+                                CUES)) == 1
+    # Beyond 2 x tol: a crossing object, kept.
+    assert len(merge_duplicates(Candidates.concatenate([best, _one(110, 100, 10 + 2.2 * tol)]),
+                                CUES)) == 2
+    # Reach: max(merge_distance * expected width, half length) = max(12, 30) = 30 px.
+    assert len(merge_duplicates(Candidates.concatenate([best, _one(129, 100, 10)]), CUES)) == 1
+    assert len(merge_duplicates(Candidates.concatenate([best, _one(131, 100, 10)]), CUES)) == 2
+    # The better one is kept, whatever the order they come in.
+    kept = merge_duplicates(Candidates.concatenate([_one(110, 100, 10), best]), CUES)
+    assert kept.score.tolist() == [2.0] and kept.centre.tolist() == [[100.0, 100.0]]
 
 
 def test_segments_of_a_rectangle_and_merging():
@@ -73,13 +215,41 @@ def test_segments_of_a_rectangle_and_merging():
     assert sorted(np.round(long.centre[:, 1]).tolist()) == [39, 60]
     normals = sorted(np.round(np.degrees(long.normal_angle)).tolist())
     assert normals == [-90, 90]
+    # Transposed image: the same segments with x and y swapped.
+    res_t = detect_edges(img.T, 1.0)
+    seg_t = merge_collinear(extract_segments(res_t.edges, res_t.orientation))
+    long_t = seg_t.take(seg_t.length > 100)
+    assert sorted(np.round(long_t.centre[:, 0]).tolist()) == [39, 60]
+
+
+def test_cues_need_the_size_and_check_tolerances():
+    with pytest.raises(TypeError, match="length"):
+        Cues()
+    assert Cues.small_bomb() == Cues(length=LENGTH, diameter=DIAMETER)
+    assert Cues.small_bomb(max_range=20.0).max_range == 20.0
+    with pytest.raises(ValueError, match="width_tolerance"):
+        Cues(1.9, 0.23, width_tolerance=(2.0, 1.0))
+    with pytest.raises(ValueError, match="diameter"):
+        Cues(1.9, -0.23)
+    with pytest.raises(ValueError, match="max_interior_edges"):
+        Cues(1.9, 0.23, max_interior_edges=1.5)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        CUES.length = 2.0
 
 
 def test_bad_input():
     e = np.zeros((10, 10), bool)
+    o = np.zeros((10, 10))
     with pytest.raises(ValueError, match="range_m"):
-        find_ordnance(e, np.zeros((10, 10)), np.full((10, 10), np.nan), 700.0)
+        find_ordnance(e, o, np.full((10, 10), np.nan), 700.0, cues=CUES)
     with pytest.raises(ValueError, match="shape"):
-        find_ordnance(e, np.zeros((10, 10)), np.ones((5, 5)), 700.0)
-    with pytest.raises(ValueError, match="width_tolerance"):
-        Cues(width_tolerance=(2.0, 1.0))
+        find_ordnance(e, o, np.ones((5, 5)), 700.0, cues=CUES)
+    with pytest.raises(ValueError, match="fx"):
+        find_ordnance(e, o, np.ones((10, 10)), 0.0, cues=CUES)
+    with pytest.raises(TypeError, match="cues"):
+        find_ordnance(e, o, np.ones((10, 10)), 700.0)
+    with pytest.raises(TypeError, match="cues"):
+        merge_duplicates(Candidates(), None)
+    with pytest.raises(ValueError, match="orientation"):
+        extract_segments(e, np.zeros((5, 5)))
+    assert len(find_ordnance(e, o, np.ones((10, 10)), 700.0, cues=CUES)) == 0
