@@ -124,12 +124,13 @@ def extract_segments(edges: ArrayLike, orientation: ArrayLike, magnitude: ArrayL
     if mag is not None and mag.shape != e.shape:
         raise ValueError(f"`magnitude` must have the shape of `edges` {e.shape}, got "
                          f"{mag.shape}")
-    rows, cols = np.nonzero(e)
-    if rows.size == 0:
-        return _empty()
-    # Only the edge pixels are converted (float32 -> float64 is exact).
-    theta = ang[rows, cols].astype(np.float64)
     h, w = e.shape
+    flat = np.flatnonzero(e)  # flat indices: 1-D gathers are much faster than 2-D ones
+    if flat.size == 0:
+        return _empty()
+    rows, cols = np.divmod(flat, w)
+    # Only the edge pixels are converted (float32 -> float64 is exact).
+    theta = np.ravel(ang).take(flat).astype(np.float64)
     # Every (binning, bin) is labelled in one call per binning: scikit-image labels
     # 8-connected regions of equal value, so a pixel joins only neighbours of its own bin.
     # Regions are then put in a fixed order (binning, bin, then OpenCV's scan order: the
@@ -142,17 +143,17 @@ def extract_segments(edges: ArrayLike, orientation: ArrayLike, magnitude: ArrayL
     for o, offset in enumerate((0.0, 0.5)):
         b = (np.mod(theta + np.pi + offset * 2 * np.pi / bins, 2 * np.pi)
              * (bins / (2 * np.pi))).astype(np.int64) % bins
-        img[rows, cols] = b + 1
-        lab = label(img, background=0, connectivity=2)[rows, cols] - 1
+        img.ravel()[flat] = b + 1
+        lab = label(img, background=0, connectivity=2).ravel().take(flat) - 1
         # Most regions are specks; drop them before any moment is summed.
         big = np.bincount(lab) >= min_pixels
-        sel = np.flatnonzero(big[lab])
+        sel = np.flatnonzero(big.take(lab))
         n = int(big.sum())
-        lab = (np.cumsum(big) - 1)[lab[sel]]
+        lab = (np.cumsum(big) - 1).take(lab.take(sel))
         first = np.full(n, np.iinfo(np.int64).max)
-        np.minimum.at(first, lab, block[sel])
+        np.minimum.at(first, lab, block.take(sel))
         region_bin = np.empty(n, np.int64)
-        region_bin[lab] = b[sel]
+        region_bin[lab] = b.take(sel)
         keys.append((np.full(n, o), region_bin, first))
         pixels.append(sel)
         labs.append(lab + count)
@@ -165,10 +166,11 @@ def extract_segments(edges: ArrayLike, orientation: ArrayLike, magnitude: ArrayL
     # Pixels stay in raster order within each region, so every per-region sum adds the
     # same numbers in the same order as a per-bin labelling would.
     pix = np.concatenate(pixels)
-    r, c = rows.take(pix), cols.take(pix)
-    m = np.ones(pix.size) if mag is None else mag[r, c].astype(np.float64)
-    seg = _fit(rank[np.concatenate(labs)], count, c.astype(np.float64), r.astype(np.float64),
-               theta.take(pix), m, min_pixels, max_thickness)
+    m = (np.ones(pix.size) if mag is None
+         else np.ravel(mag).take(flat.take(pix)).astype(np.float64))
+    seg = _fit(rank.take(np.concatenate(labs)), count, cols.take(pix).astype(np.float64),
+               rows.take(pix).astype(np.float64), theta.take(pix), m, min_pixels,
+               max_thickness)
     return _empty() if seg is None else seg
 
 
@@ -182,14 +184,14 @@ def _fit(lab, n, x, y, theta, m, min_pixels, max_thickness) -> Segments | None:
     sx, sy = np.bincount(lab, x, n), np.bincount(lab, y, n)
     c = np.maximum(count, 1)
     mx, my = sx / c, sy / c
-    dx, dy = x - mx[lab], y - my[lab]
+    dx, dy = x - mx.take(lab), y - my.take(lab)
     cxx = np.bincount(lab, dx * dx, n) / c
     cxy = np.bincount(lab, dx * dy, n) / c
     cyy = np.bincount(lab, dy * dy, n) / c
     # Principal axis of the 2x2 covariance, in closed form.
     phi = 0.5 * np.arctan2(2 * cxy, cxx - cyy)
     ux, uy = np.cos(phi), np.sin(phi)
-    along = dx * ux[lab] + dy * uy[lab]
+    along = dx * ux.take(lab) + dy * uy.take(lab)
     lo = np.full(n, np.inf)
     hi = np.full(n, -np.inf)
     np.minimum.at(lo, lab, along)
