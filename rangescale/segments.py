@@ -253,7 +253,9 @@ def _pairs_within(points: NDArray[np.float64], reach: NDArray[np.float64], *,
         shadow = np.stack([x, y - y.min() + (group + 1) % n_groups * band], 1)
         where = np.concatenate([shifted, shadow])
         source = np.r_[source, source]
-    tree = cKDTree(where)
+    # Unbalanced, uncompacted: builds twice as fast; the exact test below makes the
+    # result independent of the tree.
+    tree = cKDTree(where, balanced_tree=False, compact_nodes=False)
 
     def dist2(a, b):
         dx, dy = x.take(a) - x.take(b), y.take(a) - y.take(b)
