@@ -50,3 +50,29 @@ def test_one_point_convention_across_corners_segments_chains_and_candidates():
     corners = rangescale.detect_corners(img, 1.0)
     assert sorted(map(tuple, corners.xy.tolist())) == [(500, 150), (500, 157), (559, 150),
                                                        (559, 157)]
+
+
+@pytest.mark.parametrize("grouped", [False, True])
+def test_pair_search_matches_query_ball_point(grouped):
+    from scipy.spatial import cKDTree
+
+    from rangescale.segments import _pairs_within
+
+    rng = np.random.default_rng(7)
+    pts = rng.uniform(0, 300, (2000, 2))
+    pts[:200] = np.round(pts[:200])  # integer positions: distances equal to the radius
+    reach = np.where(rng.random(2000) < 0.95, rng.uniform(3, 12, 2000),
+                     rng.uniform(12, 120, 2000))
+    reach[:200] = np.round(reach[:200])
+    hits = cKDTree(pts).query_ball_point(pts, reach)
+    want = {(a, b) for a, h in enumerate(hits) for b in h if a != b}
+    if not grouped:
+        a, b = _pairs_within(pts, reach)
+        assert list(zip(a.tolist(), b.tolist(), strict=True)) == sorted(want)
+        return
+    g_count = 12
+    group = rng.integers(0, g_count, 2000)
+    a, b = _pairs_within(pts, reach, group=group, n_groups=g_count)
+    got = set(zip(a.tolist(), b.tolist(), strict=True))
+    near = {(i, j) for i, j in want if (group[i] - group[j]) % g_count in (0, 1, g_count - 1)}
+    assert near <= got <= want  # every pair of neighbouring groups; nothing out of reach
