@@ -8,8 +8,8 @@ One cue set, the same for every smoothing method:
    that continue one another joined (:func:`rangescale.segments.merge_collinear`); only
    segments at least ``min_side * w`` long (``w`` at the segment's centre) and no
    farther than ``max_range`` are used;
-2. pairs of segments whose centres lie within the first one's length plus
-   ``width_tolerance[1] * w`` of each other, whose directions are parallel within
+2. pairs of segments ``i`` before ``j`` (in segment order) whose centres lie within
+   ``length_i + width_tolerance[1] * w_i`` of each other, whose directions are parallel within
    ``angle_tolerance_deg`` and whose gradients are antiparallel within the same
    tolerance, both pointing out of the body or both into it;
 3. whose lines lie ``width_tolerance[0] * w`` to ``width_tolerance[1] * w`` apart, with
@@ -17,9 +17,9 @@ One cue set, the same for every smoothing method:
    between the lines);
 4. that overlap along their common axis over a length between ``min_aspect * w`` and
    ``(1 + length_tolerance) * fx L / R``, at a centre no farther than ``max_range``;
-5. whose interior (a 9 x 5 grid over the middle 80% of the length and the inner 60% of
-   the width) holds at most ``max_interior_edges`` edge pixels (a painted body is
-   smooth; clutter between two texture edges is not);
+5. whose interior is nearly free of edges: of 9 x 5 samples over the middle 80% of the
+   length and the inner 60% of the width, at most a fraction ``max_interior_edges`` fall
+   on edge pixels (a painted body is smooth; clutter between two texture edges is not);
 6. scored ``coverage * strength * min(overlap / w, 10)``: the overlap's share of the
    longer side, the two sides' mean gradient magnitude, and the aspect ratio of the
    overlap capped at 10 (longer bodies are not preferred without end);
