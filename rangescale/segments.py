@@ -4,16 +4,22 @@ Edge pixels are grouped by gradient direction (with polarity) into line-support 
 as in LSD: pixels whose direction falls in the same bin and that touch (8-connected) form
 one region; a region that is thin along its principal axis is a segment. Two binnings
 offset by half a bin keep a line whose direction sits on a bin border whole in one of them.
-Everything is vectorised: OpenCV labels the regions, ``np.bincount`` sums their moments.
+Everything is vectorised: scikit-image labels the regions of all bins of a binning at
+once, ``np.bincount`` sums their moments, and k-d tree searches that return arrays find
+the segments that continue one another.
+
+Points are (x, y) = (column, row), as everywhere in :mod:`rangescale.recognition`.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from skimage.measure import label
+
+from rangescale._validate import positive
 
 
 @dataclass(frozen=True)
@@ -54,6 +60,7 @@ class Segments:
         return np.stack([self.centre - half, self.centre + half], axis=1)
 
     def take(self, index) -> Segments:
+        """The segments at ``index`` (an index array or boolean mask), in its order."""
         return Segments(*(getattr(self, f)[index] for f in self.__dataclass_fields__))
 
 
@@ -80,60 +87,111 @@ def extract_segments(edges: ArrayLike, orientation: ArrayLike, magnitude: ArrayL
     Returns
     -------
     Segments
+        Ordered by binning, then bin, then the position of the region's first pixel
+        (in 2 x 2 blocks, row-major: the order of ``cv2.connectedComponents``).
+
+    See Also
+    --------
+    merge_collinear : join the pieces of one line.
+    rangescale.ordnance.find_ordnance : pairs of segments as candidates.
+    skimage.measure.label : the region labelling.
+
+    Examples
+    --------
+    The top and bottom sides of a bright rectangle (rows 40-59, columns 30-169), on the
+    rows just outside it, with their gradients pointing into it:
+
+    >>> from rangescale import detect_edges
+    >>> img = np.zeros((100, 200)); img[40:60, 30:170] = 1
+    >>> res = detect_edges(img, 1.0)
+    >>> seg = merge_collinear(extract_segments(res.edges, res.orientation))
+    >>> sides = seg.take(seg.length > 100)
+    >>> sides = sides.take(np.argsort(sides.centre[:, 1]))
+    >>> sides.centre[:, 1].round().tolist(), np.degrees(sides.normal_angle).round().tolist()
+    ([39.0, 60.0], [90.0, -90.0])
     """
     e = np.asarray(edges, dtype=bool)
-    ang = np.asarray(orientation, dtype=np.float64)
+    ang = np.asarray(orientation)
     if e.ndim != 2 or ang.shape != e.shape:
         raise ValueError(f"`edges` and `orientation` must be 2-D of one shape, got {e.shape} "
                          f"and {ang.shape}")
-    if int(bins) != bins or bins < 4:
+    bins = positive(bins, "bins", integer=True)
+    if bins < 4:
         raise ValueError(f"`bins` must be an integer >= 4, got {bins!r}")
-    mag = np.ones(e.shape) if magnitude is None else np.asarray(magnitude, dtype=np.float64)
-    rows, cols = np.nonzero(e)
-    if rows.size == 0:
-        return _empty()
-    theta = ang[rows, cols]
-    m = mag[rows, cols]
+    min_pixels = positive(min_pixels, "min_pixels", integer=True)
+    max_thickness = positive(max_thickness, "max_thickness")
+    mag = None if magnitude is None else np.asarray(magnitude)
+    if mag is not None and mag.shape != e.shape:
+        raise ValueError(f"`magnitude` must have the shape of `edges` {e.shape}, got "
+                         f"{mag.shape}")
     h, w = e.shape
-    parts = []
-    for offset in (0.0, 0.5):
+    flat = np.flatnonzero(e)  # flat indices: 1-D gathers are much faster than 2-D ones
+    if flat.size == 0:
+        return _empty()
+    rows, cols = np.divmod(flat, w)
+    # Only the edge pixels are converted (float32 -> float64 is exact).
+    theta = np.ravel(ang).take(flat).astype(np.float64)
+    # Every (binning, bin) is labelled in one call per binning: scikit-image labels
+    # 8-connected regions of equal value, so a pixel joins only neighbours of its own bin.
+    # Regions are then put in a fixed order (binning, bin, then OpenCV's scan order: the
+    # first 2 x 2 block a region touches), the order per-bin OpenCV labelling gave, so
+    # that the segments, and everything built on them, do not depend on the labeller.
+    block = (rows // 2) * ((w + 1) // 2) + cols // 2
+    img = np.zeros((h, w), np.int32)
+    pixels, labs, keys = [], [], []
+    count = 0
+    for o, offset in enumerate((0.0, 0.5)):
         b = (np.mod(theta + np.pi + offset * 2 * np.pi / bins, 2 * np.pi)
              * (bins / (2 * np.pi))).astype(np.int64) % bins
-        for k in np.unique(b):
-            sel = b == k
-            if np.count_nonzero(sel) < min_pixels:
-                continue
-            img = np.zeros((h, w), np.uint8)
-            img[rows[sel], cols[sel]] = 1
-            n, labels = cv2.connectedComponents(img, connectivity=8, ltype=cv2.CV_32S)
-            lab = labels[rows[sel], cols[sel]]
-            parts.append(_fit(lab, n, cols[sel].astype(np.float64),
-                              rows[sel].astype(np.float64), theta[sel], m[sel], min_pixels,
-                              max_thickness))
-    parts = [p for p in parts if p is not None]
-    if not parts:
+        img.ravel()[flat] = b + 1
+        lab = label(img, background=0, connectivity=2).ravel().take(flat) - 1
+        # Most regions are specks; drop them before any moment is summed.
+        big = np.bincount(lab) >= min_pixels
+        sel = np.flatnonzero(big.take(lab))
+        n = int(big.sum())
+        lab = (np.cumsum(big) - 1).take(lab.take(sel))
+        first = np.full(n, np.iinfo(np.int64).max)
+        np.minimum.at(first, lab, block.take(sel))
+        region_bin = np.empty(n, np.int64)
+        region_bin[lab] = b.take(sel)
+        keys.append((np.full(n, o), region_bin, first))
+        pixels.append(sel)
+        labs.append(lab + count)
+        count += n
+    if count == 0:
         return _empty()
-    return Segments(*(np.concatenate([getattr(p, f) for p in parts])
-                      for f in Segments.__dataclass_fields__))
+    order = np.lexsort(tuple(np.concatenate(k) for k in zip(*keys, strict=True))[::-1])
+    rank = np.empty(count, np.int64)
+    rank[order] = np.arange(count)
+    # Pixels stay in raster order within each region, so every per-region sum adds the
+    # same numbers in the same order as a per-bin labelling would.
+    pix = np.concatenate(pixels)
+    m = (np.ones(pix.size) if mag is None
+         else np.ravel(mag).take(flat.take(pix)).astype(np.float64))
+    seg = _fit(rank.take(np.concatenate(labs)), count, cols.take(pix).astype(np.float64),
+               rows.take(pix).astype(np.float64), theta.take(pix), m, min_pixels,
+               max_thickness)
+    return _empty() if seg is None else seg
 
 
 def _fit(lab, n, x, y, theta, m, min_pixels, max_thickness) -> Segments | None:
+    """Moments of the ``n`` regions ``lab`` (0 .. n-1) of the pixels (x, y); the regions
+    that are large and thin enough, as segments in label order."""
     count = np.bincount(lab, minlength=n).astype(np.float64)
     keep = count >= min_pixels
-    keep[0] = False
     if not keep.any():
         return None
     sx, sy = np.bincount(lab, x, n), np.bincount(lab, y, n)
     c = np.maximum(count, 1)
     mx, my = sx / c, sy / c
-    dx, dy = x - mx[lab], y - my[lab]
+    dx, dy = x - mx.take(lab), y - my.take(lab)
     cxx = np.bincount(lab, dx * dx, n) / c
     cxy = np.bincount(lab, dx * dy, n) / c
     cyy = np.bincount(lab, dy * dy, n) / c
     # Principal axis of the 2x2 covariance, in closed form.
     phi = 0.5 * np.arctan2(2 * cxy, cxx - cyy)
     ux, uy = np.cos(phi), np.sin(phi)
-    along = dx * ux[lab] + dy * uy[lab]
+    along = dx * ux.take(lab) + dy * uy.take(lab)
     lo = np.full(n, np.inf)
     hi = np.full(n, -np.inf)
     np.minimum.at(lo, lab, along)
@@ -145,13 +203,84 @@ def _fit(lab, n, x, y, theta, m, min_pixels, max_thickness) -> Segments | None:
         return None
     s, co = np.bincount(lab, np.sin(theta), n), np.bincount(lab, np.cos(theta), n)
     strength = np.bincount(lab, m, n) / c
-    with np.errstate(invalid="ignore"):  # labels with no pixels left are dropped below
-        length = hi - lo + 1.0
-        mid = 0.5 * (hi + lo)
+    length = hi - lo + 1.0
+    mid = 0.5 * (hi + lo)
     centre = np.stack([mx + mid * ux, my + mid * uy], 1)
     return Segments(centre[keep], np.stack([ux, uy], 1)[keep], np.arctan2(s, co)[keep],
                     length[keep], thickness[keep], count[keep].astype(np.int64),
                     strength[keep])
+
+
+def _unique_sorted(keys: NDArray[np.int64]) -> NDArray[np.int64]:
+    """``np.unique`` of a 1-D integer array, by sorting (numpy 2's hashing ``unique`` is
+    some twenty times slower on a few hundred thousand keys)."""
+    k = np.sort(keys)
+    return k[np.r_[True, k[1:] != k[:-1]]] if k.size else k
+
+
+def _pairs_within(points: NDArray[np.float64], reach: NDArray[np.float64], *,
+                  group: NDArray[np.intp] | None = None, n_groups: int = 0,
+                  ) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """Ordered pairs ``(a, b)``, ``a != b``, with ``|p_a - p_b|**2 <= reach[a]**2``.
+
+    Sorted by ``a``, then ``b``, as ``cKDTree.query_ball_point`` lists them, and with
+    the test it makes (squared distance against squared radius), but without a Python
+    list per point: one ``query_pairs`` call (arrays, in C) at the 97th percentile of
+    ``reach`` serves the common short reaches, and only the points of longer reach are
+    queried one by one. Both searches use a radius a hair larger than needed and the
+    exact test is made here, so which search found a pair does not matter.
+
+    With ``group`` (values in ``0 .. n_groups - 1``, read cyclically), pairs whose groups
+    are neither equal nor adjacent may be left out; every other pair is returned. The
+    groups are laid out as bands far apart in one tree, each band also holding a copy
+    of the previous group's points, so one search still does it all.
+    """
+    import itertools
+
+    from scipy.spatial import cKDTree
+
+    n = len(points)
+    if n < 2:
+        z = np.zeros(0, np.intp)
+        return z, z
+    x, y = np.ascontiguousarray(points[:, 0]), np.ascontiguousarray(points[:, 1])
+    r2 = reach * reach
+    source = np.arange(n)
+    where = points
+    if group is not None and n_groups >= 3:
+        band = float(np.ptp(y)) + 2 * float(reach.max()) + 1.0
+        shifted = np.stack([x, y - y.min() + group * band], 1)
+        shadow = np.stack([x, y - y.min() + (group + 1) % n_groups * band], 1)
+        where = np.concatenate([shifted, shadow])
+        source = np.r_[source, source]
+    # Unbalanced, uncompacted: builds twice as fast; the exact test below makes the
+    # result independent of the tree.
+    tree = cKDTree(where, balanced_tree=False, compact_nodes=False)
+
+    def dist2(a, b):
+        dx, dy = x.take(a) - x.take(b), y.take(a) - y.take(b)
+        return dx * dx + dy * dy
+
+    r0 = float(np.quantile(reach, 0.97))
+    p = source.take(tree.query_pairs(r0 * (1 + 1e-9), output_type="ndarray"))
+    p0, p1 = p[:, 0], p[:, 1]
+    d2 = dist2(p0, p1)  # symmetric: one distance serves both directions
+    fwd, bwd = d2 <= r2.take(p0), d2 <= r2.take(p1)
+    a_parts, b_parts = [p0[fwd], p1[bwd]], [p1[fwd], p0[bwd]]
+    far = np.flatnonzero(reach.take(source) > r0)  # virtual points of long reach
+    if far.size:
+        hits = tree.query_ball_point(where[far], reach.take(source[far]) * (1 + 1e-9),
+                                     return_sorted=False)
+        count = np.fromiter(map(len, hits), np.intp, far.size)
+        fa = source.take(np.repeat(far, count))
+        fb = source.take(np.fromiter(itertools.chain.from_iterable(hits), np.intp,
+                                     int(count.sum())))
+        ok = dist2(fa, fb) <= r2.take(fa)
+        a_parts.append(fa[ok])
+        b_parts.append(fb[ok])
+    a, b = np.concatenate(a_parts), np.concatenate(b_parts)
+    key = _unique_sorted((a * n + b)[a != b])
+    return key // n, key % n
 
 
 def _empty() -> Segments:
@@ -164,34 +293,63 @@ def merge_collinear(seg: Segments, *, angle_tolerance_deg: float = 10.0,
                     gap_fraction: float = 1.0) -> Segments:
     """Join segments that continue one another into longer segments.
 
-    Two segments join when their gradient directions agree within the tolerance, each
-    one's centre lies within ``max_offset`` px (plus 5% of their distance) of the other's
-    line, and the gap between
-    their ends along the line is at most ``max_gap + gap_fraction * shorter length`` px
-    (overlaps count as no gap). Groups
-    are the connected components of that relation (``scipy.sparse.csgraph``); each group
-    is refitted as one segment through its members' end points, weighted by support.
+    Parameters
+    ----------
+    seg : Segments
+    angle_tolerance_deg : float
+        Largest difference of the two gradient directions (polarity kept).
+    max_offset : float
+        Largest distance (px) of either centre from the other's line, plus 5% of their
+        separation along the first one's direction (for a slight bend).
+    max_gap : float
+        Largest gap (px) between their ends along the line, plus ``gap_fraction`` times
+        the shorter one's length; overlaps count as no gap.
+    gap_fraction : float
+
+    Returns
+    -------
+    Segments
+        ``seg`` itself when nothing joins; otherwise one segment per group.
+
+    See Also
+    --------
+    extract_segments : the segments.
+
+    Notes
+    -----
+    Candidates are the pairs with an end of one within ``max_gap + max_offset +
+    gap_fraction * L`` of an end of the other, ``L`` the length of the segment whose end
+    it is; they join when the three tests above hold. Groups are the connected
+    components of that relation (``scipy.sparse.csgraph``); each group is refitted as
+    one segment through its members' end points, weighted by support (thickness: the
+    support-weighted RMS of the members' offsets from the group's line and their own
+    thicknesses).
     """
+    angle_tolerance_deg = positive(angle_tolerance_deg, "angle_tolerance_deg")
+    max_offset = positive(max_offset, "max_offset", allow_zero=True)
+    max_gap = positive(max_gap, "max_gap", allow_zero=True)
+    gap_fraction = positive(gap_fraction, "gap_fraction", allow_zero=True)
     n = len(seg)
     if n < 2:
         return seg
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
-    from scipy.spatial import cKDTree
 
     # A continuation starts near where the other ends; the allowed gap grows with the
     # shorter segment (a long straight edge interrupted by clutter is still one edge).
     ends = seg.endpoints().reshape(-1, 2)
     reach = max_gap + max_offset + gap_fraction * np.repeat(seg.length, 2)
-    tree = cKDTree(ends)
-    hits = tree.query_ball_point(ends, reach)
-    a = np.repeat(np.arange(len(ends)), [len(h) for h in hits])
-    b = np.concatenate([np.asarray(h, dtype=np.intp) for h in hits]) if len(a) else a
+    # Only segments whose gradient directions agree within the tolerance can join, so
+    # the search runs within and between neighbouring direction bins of that width.
+    tol = np.radians(angle_tolerance_deg)
+    n_groups = int(2 * np.pi // (1.01 * tol))  # bins a little wider than the tolerance
+    group = (np.floor((seg.normal_angle + np.pi) / (2 * np.pi) * n_groups).astype(np.intp)
+             % max(n_groups, 1))
+    a, b = _pairs_within(ends, reach, group=np.repeat(group, 2), n_groups=n_groups)
     sa, sb = a // 2, b // 2
-    key = np.unique((sa * n + sb)[sa < sb])  # 1-D keys: far faster than unique rows
+    key = _unique_sorted((sa * n + sb)[sa < sb])
     if key.size:
         i, j = key // n, key % n
-        tol = np.radians(angle_tolerance_deg)
         dn = np.abs(np.angle(np.exp(1j * (seg.normal_angle[i] - seg.normal_angle[j]))))
         d = seg.centre[j] - seg.centre[i]
         normal_i = np.stack([-seg.direction[i, 1], seg.direction[i, 0]], 1)
