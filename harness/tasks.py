@@ -283,8 +283,8 @@ def corners_task(job: TaskJob) -> dict:
         else:
             sigma = float(params["sigma"])
         corners = detect_corners(frame.left, sigma, bank=exp.pipeline.bank, q_min=ev.q_min)
-        rows_, cols_ = _corner_rc(corners)
-        cr = r_gt[rows_, cols_] if len(corners) else np.zeros(0)
+        xs, ys = corners.xy[:, 0], corners.xy[:, 1]
+        cr = r_gt[ys, xs] if len(corners) else np.zeros(0)
         lo_hi = list(itertools.pairwise(ev.range_bands))
         density = []
         for (lo, hi), sel in zip(lo_hi, masks, strict=True):
@@ -295,18 +295,12 @@ def corners_task(job: TaskJob) -> dict:
                      "density": json.dumps(density), **facts})
         if job.artefacts:
             marked = (0.6 * _display(frame.left)).astype(np.uint8)
-            for r, c in zip(rows_, cols_, strict=True):
-                cv2.circle(marked, (int(c), int(r)), 3, 255, 1)
+            for x, y in corners.xy:
+                cv2.circle(marked, (int(x), int(y)), 3, 255, 1)
             figures[f"corners/{m.name}.png"] = _png(marked)
     if job.artefacts:
         figures["left.png"] = _png(_display(frame.left))
     return {"rows": rows, "figures": figures}
-
-
-def _corner_rc(corners: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(rows, cols) of corner points given as (N, 2) (row, col)."""
-    c = np.asarray(corners).reshape(-1, 2).astype(int)
-    return c[:, 0], c[:, 1]
 
 
 def ground_area_per_pixel(frame: Frame) -> np.ndarray:
@@ -359,21 +353,21 @@ def salience_task(job: TaskJob) -> dict:
         for k in np.flatnonzero(keep & ((frac >= 0.5) | (frac == 0))):
             rows.append({**_base_row(job), "method": m.name, "chain": int(k),
                          "object": bool(frac[k] >= 0.5), "pixels": int(chains.sizes[k]),
-                         **{name: float(v[k]) for name, v in sal.items()}})
+                         **{name: float(v[k]) for name, v in sal.to_dict().items()}})
         if job.artefacts and i == 0:
             figures.update(_salience_figures(frame, chains, sal))
     return {"rows": rows, "figures": figures}
 
 
-def _salience_figures(frame: Frame, chains, sal: dict, top: int = 15) -> dict:
+def _salience_figures(frame: Frame, chains, sal, top: int = 15) -> dict:
     """The top chains of a frame by image strength and by range strength."""
     base = (0.5 * _display(frame.left)).astype(np.uint8)
     out = {}
     for col in ("strength_px", "strength_m"):
         img = base.copy()
-        for k in np.argsort(-sal[col])[:top]:
-            p = chains.chain(int(k))
-            img[p[:, 0], p[:, 1]] = 255
+        for k in np.argsort(-getattr(sal, col))[:top]:
+            p = chains.xy(int(k))
+            img[p[:, 1], p[:, 0]] = 255
         out[f"salience/top {top} by {col}.png"] = _png(img)
     return out
 
