@@ -59,9 +59,9 @@ def test_occlusion_band_and_flat_patch_are_invalid(pair, result):
 def test_metrics_on_truth_and_on_shifted_truth(pair):
     _, _, gt, visible = pair
     perfect = stereo_metrics(np.where(visible, gt, np.nan), gt, visible)
-    assert perfect["bad1"] == 0 and perfect["mae"] == 0 and perfect["coverage"] == 1
+    assert perfect.bad1 == 0 and perfect.mae == 0 and perfect.coverage == 1
     off = stereo_metrics(gt + 1.5, gt, visible)
-    assert off["bad1"] == 1 and off["bad2"] == 0 and off["mae"] == pytest.approx(1.5)
+    assert off.bad1 == 1 and off.bad2 == 0 and off.mae == pytest.approx(1.5)
 
 
 def test_round_trip_and_range_is_along_the_ray():
