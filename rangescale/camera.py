@@ -16,6 +16,26 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from rangescale._validate import positive
+
+
+def _integer(value, name: str, **kwargs) -> int:
+    """``positive(value, name, integer=True, ...)``, with NaN and inf a ``ValueError``
+    (``positive`` calls them non-integral, a ``TypeError``)."""
+    if isinstance(value, float | np.floating) and not np.isfinite(value):
+        raise ValueError(f"`{name}` must be finite, got {value!r}")
+    return int(positive(value, name, integer=True, **kwargs))
+
+
+def _finite(value, name: str) -> float:
+    """``value`` as a finite float (any sign), or a ``TypeError`` / ``ValueError``."""
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        raise TypeError(f"`{name}` must be a real number, got {value!r} "
+                        f"({type(value).__name__})")
+    if not np.isfinite(value):
+        raise ValueError(f"`{name}` must be finite, got {value!r}")
+    return float(value)
+
 
 @dataclass(frozen=True)
 class PinholeCamera:
@@ -29,6 +49,12 @@ class PinholeCamera:
         Principal point in pixels (OpenCV convention: the first pixel's centre is 0).
     width, height : int
         Image size in pixels.
+
+    Raises
+    ------
+    ValueError
+        When a focal length is not positive and finite, the principal point not finite,
+        or the size not a positive integer; ``TypeError`` when one is not a number.
     """
 
     fx: float
@@ -39,14 +65,13 @@ class PinholeCamera:
     height: int
 
     def __post_init__(self) -> None:
+        # Normalised once (frozen dataclass): floats for the intrinsics, ints for the size.
         for name in ("fx", "fy"):
-            value = getattr(self, name)
-            if not np.isfinite(value) or value <= 0:
-                raise ValueError(f"`{name}` must be a positive focal length, got {value!r}")
+            object.__setattr__(self, name, positive(getattr(self, name), name))
+        for name in ("cx", "cy"):
+            object.__setattr__(self, name, _finite(getattr(self, name), name))
         for name in ("width", "height"):
-            value = getattr(self, name)
-            if int(value) != value or value <= 0:
-                raise ValueError(f"`{name}` must be a positive integer, got {value!r}")
+            object.__setattr__(self, name, _integer(getattr(self, name), name))
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -109,30 +134,42 @@ class StereoRig:
     metres along the left camera's +x axis.
 
     Disparity ``d = u_left - u_right = fx * baseline / Z``.
+
+    Raises
+    ------
+    TypeError
+        When ``camera`` is not a :class:`PinholeCamera` or ``baseline`` not a number.
+    ValueError
+        When ``baseline`` is not positive and finite.
     """
 
     camera: PinholeCamera
     baseline: float
 
     def __post_init__(self) -> None:
-        if not np.isfinite(self.baseline) or self.baseline <= 0:
-            raise ValueError(f"`baseline` must be positive, got {self.baseline!r}")
+        if not isinstance(self.camera, PinholeCamera):
+            raise TypeError(f"`camera` must be a PinholeCamera, got "
+                            f"{type(self.camera).__name__}")
+        object.__setattr__(self, "baseline", positive(self.baseline, "baseline"))
 
     @property
     def fx(self) -> float:
         return self.camera.fx
 
     def disparity_to_depth(self, disparity: ArrayLike) -> NDArray[np.float64]:
-        """Planar depth ``Z = fx * B / d``; non-positive or NaN disparity gives NaN."""
+        """Planar depth ``Z = fx * B / d``; non-positive or non-finite disparity gives NaN
+        (an infinite disparity is no point at zero depth)."""
         d = np.asarray(disparity, dtype=np.float64)
         with np.errstate(divide="ignore", invalid="ignore"):
-            return np.where(d > 0, self.camera.fx * self.baseline / d, np.nan)
+            return np.where(np.isfinite(d) & (d > 0), self.camera.fx * self.baseline / d,
+                            np.nan)
 
     def depth_to_disparity(self, depth: ArrayLike) -> NDArray[np.float64]:
-        """Disparity ``d = fx * B / Z``; non-positive or NaN depth gives NaN."""
+        """Disparity ``d = fx * B / Z``; non-positive or non-finite depth gives NaN."""
         z = np.asarray(depth, dtype=np.float64)
         with np.errstate(divide="ignore", invalid="ignore"):
-            return np.where(z > 0, self.camera.fx * self.baseline / z, np.nan)
+            return np.where(np.isfinite(z) & (z > 0), self.camera.fx * self.baseline / z,
+                            np.nan)
 
 
 def range_from_disparity(disparity: ArrayLike, rig: StereoRig) -> NDArray[np.float64]:
@@ -141,7 +178,7 @@ def range_from_disparity(disparity: ArrayLike, rig: StereoRig) -> NDArray[np.flo
     Parameters
     ----------
     disparity : (H, W) array_like
-        Disparity in pixels; non-positive or NaN values are invalid and give NaN.
+        Disparity in pixels; non-positive, NaN or infinite values are invalid and give NaN.
     rig : StereoRig
         The rig whose left camera the map belongs to.
 
@@ -149,11 +186,20 @@ def range_from_disparity(disparity: ArrayLike, rig: StereoRig) -> NDArray[np.flo
     -------
     range_m : (H, W) ndarray of float64
         ``R = fx * B / d * sqrt(1 + ((u - cx) / fx)**2 + ((v - cy) / fy)**2)``.
+
+    Raises
+    ------
+    ValueError
+        When ``disparity`` does not have the camera's shape ``(height, width)``.
     """
+    if not isinstance(rig, StereoRig):
+        raise TypeError(f"`rig` must be a StereoRig, got {type(rig).__name__}")
     return rig.camera.depth_to_range(rig.disparity_to_depth(disparity))
 
 
 def disparity_from_range(range_m: ArrayLike, rig: StereoRig) -> NDArray[np.float64]:
     """Left-image disparity from range along each pixel's ray (inverse of
-    :func:`range_from_disparity`)."""
+    :func:`range_from_disparity`); non-positive or non-finite range gives NaN."""
+    if not isinstance(rig, StereoRig):
+        raise TypeError(f"`rig` must be a StereoRig, got {type(rig).__name__}")
     return rig.depth_to_disparity(rig.camera.range_to_depth(range_m))

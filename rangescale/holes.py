@@ -7,7 +7,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage as ndi
 
-from rangescale._validate import check_choice
+from rangescale._validate import check_choice, positive
+from rangescale.camera import _integer
 
 
 def _nearest(values: NDArray[np.float64], valid: NDArray[np.bool_]) -> NDArray[np.float64]:
@@ -88,6 +89,8 @@ def fill_holes(values: ArrayLike, valid: ArrayLike | None = None, *,
     ValueError
         On an unknown method (the known ones are listed), mismatched shapes, or when no
         pixel is valid.
+    TypeError
+        When ``values`` is not real-valued or ``valid`` not boolean.
 
     Examples
     --------
@@ -95,18 +98,42 @@ def fill_holes(values: ArrayLike, valid: ArrayLike | None = None, *,
     [[1.0, 1.0, 4.0, 4.0]]
     """
     check_choice(method, FILL_METHODS, "method")
-    v = np.asarray(values, dtype=np.float64)
+    v = _real_array(values, "values")
     if v.ndim != 2 or v.size == 0:
         raise ValueError(f"`values` must be a non-empty 2-D array, got shape {v.shape}")
-    ok = (np.isfinite(v) & (v > 0)) if valid is None else np.asarray(valid, dtype=bool)
+    ok = (np.isfinite(v) & (v > 0)) if valid is None else np.asarray(valid)
     if ok.shape != v.shape:
         raise ValueError(f"`valid` must have the shape of `values` {v.shape}, got {ok.shape}")
+    if ok.dtype != bool:
+        raise TypeError(f"`valid` must be a boolean mask, got dtype {ok.dtype}")
     ok = ok & np.isfinite(v)
     if not ok.any():
         raise ValueError("`values` has no valid pixel to fill from")
     if ok.all():
         return v.copy()
     return np.where(ok, v, FILL_METHODS[method](v, ok))
+
+
+def _real_array(values: ArrayLike, name: str) -> NDArray[np.float64]:
+    a = np.asarray(values)
+    if a.dtype.kind not in "buif":
+        raise TypeError(f"`{name}` must be a real-valued array, got dtype {a.dtype}")
+    return a.astype(np.float64)
+
+
+def _check_hole_args(shape, model, fraction, seed, image, range_m):
+    """Validate :func:`make_holes`' arguments; returns ``(h, w), fraction, seed``."""
+    check_choice(model, HOLE_MODELS, "model")
+    if not isinstance(shape, tuple | list) or len(shape) != 2:
+        raise ValueError(f"`shape` must be a pair (H, W), got {shape!r}")
+    h = _integer(shape[0], "shape[0]")
+    w = _integer(shape[1], "shape[1]")
+    fraction = positive(fraction, "fraction", allow_zero=True, maximum=1.0)
+    seed = _integer(seed, "seed", allow_zero=True)
+    for name, a in (("image", image), ("range_m", range_m)):
+        if a is not None and np.shape(a) != (h, w):
+            raise ValueError(f"`{name}` must have shape {(h, w)}, got {np.shape(a)}")
+    return (h, w), fraction, seed
 
 
 # --- hole models for stress tests -------------------------------------------------------
@@ -139,10 +166,15 @@ def make_holes(shape: tuple[int, int], model: str, fraction: float, *,
     -------
     valid : (H, W) ndarray of bool
         False at the holes.
+
+    Raises
+    ------
+    ValueError
+        On an unknown model, a shape that is not two positive integers, a fraction
+        outside [0, 1] (NaN included), a negative seed, or an ``image`` / ``range_m`` of
+        another shape; ``TypeError`` when one is not a number.
     """
-    check_choice(model, HOLE_MODELS, "model")
-    if not 0.0 <= fraction <= 1.0:
-        raise ValueError(f"`fraction` must be in [0, 1], got {fraction!r}")
+    shape, fraction, seed = _check_hole_args(shape, model, fraction, seed, image, range_m)
     h, w = shape
     n = h * w
     k = round(fraction * n)

@@ -16,7 +16,7 @@ from numpy.lib.stride_tricks import as_strided
 from numpy.typing import ArrayLike, NDArray
 
 from rangescale._validate import as_image, positive
-from rangescale.camera import StereoRig, range_from_disparity
+from rangescale.camera import StereoRig, _integer, range_from_disparity
 
 #: Bit pattern of float32 +inf: as int32, every finite non-negative float is below it.
 _INF_BITS = 0x7F800000
@@ -100,13 +100,6 @@ def _check_pair(left: ArrayLike, right: ArrayLike) -> tuple[NDArray, NDArray]:
     return as_image(la, "left"), as_image(ra, "right")
 
 
-def _integer(value, name: str, **kwargs) -> int:
-    """``positive(value, name, integer=True, ...)``, with NaN and inf a ``ValueError``."""
-    if isinstance(value, float | np.floating) and not np.isfinite(value):
-        raise ValueError(f"`{name}` must be finite, got {value!r}")
-    return int(positive(value, name, integer=True, **kwargs))
-
-
 def _log(image: NDArray[np.float32], sigma: float) -> NDArray[np.float32]:
     smoothed = cv2.GaussianBlur(image, (0, 0), sigma, borderType=cv2.BORDER_REPLICATE)
     return cv2.Laplacian(smoothed, cv2.CV_32F, ksize=1, borderType=cv2.BORDER_REPLICATE)
@@ -134,7 +127,7 @@ def _log_gain(sigma: float) -> float:
 
 def stereo_match(left: ArrayLike, right: ArrayLike, max_disparity: int, *, window: int = 7,
                  log_sigma: float = 1.0, min_disparity: int = 0, lr_tolerance: float = 1.0,
-                 texture_threshold: float = 1.0, discontinuity: float = 3.0,
+                 texture_threshold: float = 0.0, discontinuity: float = 3.0,
                  smooth: bool = True) -> Disparity:
     """Disparity of a rectified grey pair by SSD matching of LoG images.
 
@@ -159,7 +152,8 @@ def stereo_match(left: ArrayLike, right: ArrayLike, max_disparity: int, *, windo
         image, see Notes); below that the cost curve is flat and the pixel is invalid,
         not guessed. ``>= 0``.
     discontinuity : float
-        Pixels whose window holds accepted disparities more than this many px apart sit on
+        Pixels whose window holds winners of textured windows more than this many px
+        apart sit on
         a depth discontinuity, where window matching fattens the nearer surface; they are
         invalid. (A ground plane seen by the default rig changes by about 1.4 px over a
         7-row window, well inside the default 3 px.) ``> 0``.
@@ -192,7 +186,8 @@ def stereo_match(left: ArrayLike, right: ArrayLike, max_disparity: int, *, windo
     noise alone would give, ``sigma_n**2 * sum(k**2)`` (k the LoG kernel), sigma_n from
     the median absolute diagonal Haar coefficient: a threshold relative to the image's
     noise, so it keeps weak but real texture on a clean image and rejects noise-only
-    windows on a noisy one; the default asks for twice the noise energy.
+    windows on a noisy one; by default a window must carry more energy than noise alone
+    would. The discontinuity test looks only at the winners of textured windows.
 
     The 3x3 smoothing is a mean over the valid neighbours whose disparity is within 1 px
     of the centre's: it averages the subpixel noise, which is what the scale map ``K / R``
@@ -254,12 +249,16 @@ def stereo_match(left: ArrayLike, right: ArrayLike, max_disparity: int, *, windo
     # Near a depth discontinuity the window straddles two surfaces and the nearer one
     # wins on both sides ("fattening"), consistently in both images, so the left-right
     # check cannot see it: reject pixels whose window holds winners that differ by more
-    # than `discontinuity` px. All winners count, so a stray wrong winner (which fails
-    # the other tests itself) also flags its neighbourhood as unreliable.
+    # than `discontinuity` px. The winners of textured windows count, consistent or not:
+    # next to an occluded band (textured, inconsistent) the fattened winners are the
+    # consistent ones. The random winners of untextured windows do not count, or every
+    # textured pixel near a flat patch would go with them.
     kernel = np.ones(ksize, np.uint8)
-    d_f = np.where(found, best_d, d_lo).astype(np.float32)
-    smooth_ok = cv2.dilate(d_f, kernel) - cv2.erode(d_f, kernel) <= discontinuity
-    valid = ok & lr_ok & texture_ok & smooth_ok & ~margin
+    textured = found & texture_ok
+    hi = cv2.dilate(np.where(textured, best_d, d_lo - 1).astype(np.float32), kernel)
+    lo = cv2.erode(np.where(textured, best_d, d_hi + 1).astype(np.float32), kernel)
+    smooth_ok = ~textured | (hi - lo <= discontinuity)
+    valid = ok & lr_ok & textured & smooth_ok & ~margin
     reasons = {"margin": margin, "texture": ~texture_ok, "lr_check": found & ~lr_ok,
                "boundary": found & ~ok, "discontinuity": ~smooth_ok}
     if smooth:
