@@ -1,38 +1,76 @@
-"""stereo_match against cv2.StereoBM and cv2.StereoSGBM on a 750x500 pair, 128
-disparities: median time, bad-2 and coverage on the same pair."""
+"""stereo_match against cv2.StereoBM and cv2.StereoSGBM on the same pairs: median time
+(ratio against SGBM measured in the same run), bad-2, coverage and MAE.
+
+Two kinds of pair: a rendered 750x500 table1 frame searched over 128 disparities, and
+photographs from ``skimage.data`` warped by a known disparity field (a slanted plane and a
+raised patch that occludes; exact ground truth, Gaussian sensor noise), searched over 64.
+"""
 
 from __future__ import annotations
+
+import sys
+from pathlib import Path
 
 import cv2
 import numpy as np
 
 from benchmarks.common import median_time, row
 from rangescale import stereo_match, stereo_metrics
-from scenes.cache import FrameCache
-from scenes.families import family_specs
+
+#: Photo pairs (background, patch, seed); seeds outside the 1000-1999 tuning set.
+PHOTO_PAIRS = (("camera", "astronaut", 0), ("coffee", "chelsea", 1),
+               ("astronaut", "rocket", 2))
 
 
-def main() -> None:
-    frame = FrameCache().get(family_specs("table1", 1, seed=99)[0])
-    left, right = frame.left, frame.right
-    gt, gv = frame.disparity, frame.valid
-    u8l = (np.clip(left, 0, 1) ** (1 / 2.2) * 255).astype(np.uint8)
-    u8r = (np.clip(right, 0, 1) ** (1 / 2.2) * 255).astype(np.uint8)
-    bm = cv2.StereoBM_create(numDisparities=128, blockSize=7)
-    sgbm = cv2.StereoSGBM_create(0, 128, 5, P1=8 * 25, P2=32 * 25, disp12MaxDiff=1,
+def _photo_pair(background: str, foreground: str, seed: int):
+    # The pair builder lives with the tests, which check its ground truth.
+    tests = Path(__file__).resolve().parents[1] / "tests" / "rangescale"
+    if str(tests) not in sys.path:
+        sys.path.insert(0, str(tests))
+    from stereo_pairs import photo_pair
+
+    return photo_pair(background, foreground, seed=seed)
+
+
+def _compare(title: str, left, right, gt, gv, n_disp: int, *, gamma: float = 1.0,
+             repeat: int = 5) -> None:
+    u8l = (np.clip(left, 0, 1) ** (1 / gamma) * 255).astype(np.uint8)
+    u8r = (np.clip(right, 0, 1) ** (1 / gamma) * 255).astype(np.uint8)
+    bm = cv2.StereoBM_create(numDisparities=n_disp, blockSize=7)
+    sgbm = cv2.StereoSGBM_create(0, n_disp, 5, P1=8 * 25, P2=32 * 25, disp12MaxDiff=1,
                                  uniquenessRatio=10, speckleWindowSize=100, speckleRange=2)
 
     def cv_disp(matcher):
         d = matcher.compute(u8l, u8r).astype(np.float32) / 16.0
         return np.where(d > 0, d, np.nan)
 
-    print("stereo: rendered 750x500 table1 pair, disparities 0-128, medians of 5 runs")
-    t_sg = median_time(lambda: sgbm.compute(u8l, u8r), 5)
-    for name, fn in (("cv2.StereoSGBM [reference]", lambda: cv_disp(sgbm)),
-                     ("cv2.StereoBM (7x7)", lambda: cv_disp(bm)),
-                     ("rangescale.stereo_match (7x7 LoG SSD)",
-                      lambda: stereo_match(left, right, 128).values)):
-        t = median_time(fn, 5)
+    print(title)
+    methods = (("cv2.StereoSGBM [reference]", lambda: cv_disp(sgbm)),
+               ("cv2.StereoBM (7x7)", lambda: cv_disp(bm)),
+               ("rangescale.stereo_match (7x7 LoG SSD)",
+                lambda: stereo_match(left, right, n_disp).values))
+    # Interleaved repeats, so that a busy machine slows every method alike.
+    times: dict[str, list[float]] = {name: [] for name, _ in methods}
+    for _ in range(repeat):
+        for name, fn in methods:
+            times[name].append(median_time(fn, 1, warmup=0))
+    t_ref = float(np.median(times[methods[0][0]]))
+    for name, fn in methods:
         m = stereo_metrics(fn(), gt, gv)
-        print(row(name, t, t_sg, f"bad-2 {m['bad2']:.4f}  coverage {m['coverage']:.3f}  "
-                                f"mae {m['mae']:.3f} px"))
+        print(row(name, float(np.median(times[name])), t_ref,
+                  f"bad-2 {m.bad2:.4f}  coverage {m.coverage:.3f}  mae {m.mae:.3f} px"))
+
+
+def main() -> None:
+    from scenes.cache import FrameCache
+    from scenes.families import family_specs
+
+    frame = FrameCache().get(family_specs("table1", 1, seed=99)[0])
+    _compare("stereo: rendered 750x500 table1 pair, disparities 0-128, medians of 5 runs",
+             frame.left, frame.right, frame.disparity, frame.valid, 128, gamma=2.2)
+    for background, foreground, seed in PHOTO_PAIRS:
+        left, right, gt, visible = _photo_pair(background, foreground, seed)
+        h, w = left.shape
+        _compare(f"stereo: photo pair {background}+{foreground} (seed {seed}), {w}x{h}, "
+                 f"disparities 0-64, noise sd 0.01, medians of 5 runs",
+                 left, right, gt, visible, 64)

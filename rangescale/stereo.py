@@ -219,11 +219,14 @@ def stereo_match(left: ArrayLike, right: ArrayLike, max_disparity: int, *, windo
     low = (1 << _index_bits(d_hi - d_lo + 1)) - 1
     found = packed_l < _INF_BITS
     best_d = np.where(found, d_lo + (packed_l & low), -1)
-    best = (packed_l & ~low).view(np.float32)
+    # Where nothing was found the bit patterns are NaNs, some signalling: mask them first.
+    best = np.where(found, (packed_l & ~low).view(np.float32), np.float32(np.nan))
+    s_minus = np.where(s_minus.view(np.int32) < _INF_BITS, s_minus, np.float32(np.inf))
+    s_plus = np.where(s_plus.view(np.int32) < _INF_BITS, s_plus, np.float32(np.inf))
     best_rd = np.where(packed_r < _INF_BITS, d_lo + (packed_r & low), -1)
 
-    interior = found & (best_d > d_lo) & (best_d < d_hi) & np.isfinite(s_minus) & \
-        np.isfinite(s_plus)
+    interior = found & (best_d > d_lo) & (best_d < d_hi) & (s_minus < np.inf) & \
+        (s_plus < np.inf)
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         curvature = s_minus - 2 * best + s_plus
         ok = interior & (curvature > 0)
@@ -264,7 +267,7 @@ def stereo_match(left: ArrayLike, right: ArrayLike, max_disparity: int, *, windo
     if smooth:
         disp = _valid_mean3(disp, valid)
     values = np.where(valid, disp, np.nan).astype(np.float32)
-    cost = np.where(found, best / np.float32(win * win), np.nan).astype(np.float32)
+    cost = (best / np.float32(win * win)).astype(np.float32)
     return Disparity(values, valid, cost, reasons, noise)
 
 

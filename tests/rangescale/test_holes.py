@@ -1,7 +1,9 @@
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from rangescale.holes import HOLE_MODELS, fill_holes, make_holes
+from rangescale.holes import FILL_METHODS, HOLE_MODELS, fill_holes, make_holes
 
 
 @pytest.fixture(scope="module")
@@ -66,3 +68,68 @@ def test_hole_model_bad_input(scene):
         make_holes(r.shape, "dropout", 1.5)
     with pytest.raises(ValueError, match="image"):
         make_holes(r.shape, "texture", 0.1)
+
+
+# --- argument checks and properties ------------------------------------------------------
+
+FAST = settings(derandomize=True, max_examples=25, deadline=None)
+
+
+@pytest.mark.parametrize(("kwargs", "error", "match"), [
+    ({"fraction": float("nan")}, ValueError, "fraction"),
+    ({"fraction": -0.1}, ValueError, "fraction"),
+    ({"fraction": "0.2"}, TypeError, "fraction"),
+    ({"seed": -1}, ValueError, "seed"),
+    ({"seed": 1.5}, TypeError, "seed"),
+    ({"shape": (0, 5)}, ValueError, r"shape\[0\]"),
+    ({"shape": (5, float("inf"))}, ValueError, r"shape\[1\]"),
+    ({"shape": (5,)}, ValueError, "shape"),
+    ({"shape": (5, 6), "model": "texture", "image": np.zeros((6, 5))}, ValueError, "image"),
+    ({"shape": (5, 6), "model": "occlusion", "range_m": np.ones((5, 7))}, ValueError,
+     "range_m"),
+])
+def test_make_holes_bad_arguments(kwargs, error, match):
+    args = {"shape": (8, 9), "model": "dropout", "fraction": 0.2, **kwargs}
+    with pytest.raises(error, match=match):
+        make_holes(args.pop("shape"), args.pop("model"), args.pop("fraction"), **args)
+
+
+@pytest.mark.parametrize(("values", "valid", "error", "match"), [
+    (np.ones(5), None, ValueError, "values"),
+    (np.ones((0, 3)), None, ValueError, "values"),
+    (np.ones((3, 3), complex), None, TypeError, "values"),
+    (np.array([["a", "b"]]), None, TypeError, "values"),
+    (np.ones((3, 3)), np.ones((3, 4), bool), ValueError, "valid"),
+    (np.ones((3, 3)), np.ones((3, 3)), TypeError, "valid"),
+])
+def test_fill_holes_bad_arguments(values, valid, error, match):
+    with pytest.raises(error, match=match):
+        fill_holes(values, valid)
+
+
+@FAST
+@given(h=st.integers(1, 30), w=st.integers(1, 30), model=st.sampled_from(HOLE_MODELS),
+       fraction=st.floats(0, 1), seed=st.integers(0, 2**31))
+def test_make_holes_gives_a_mask_of_the_shape(h, w, model, fraction, seed):
+    rng = np.random.default_rng(seed)
+    r = rng.uniform(1, 50, (h, w))
+    valid = make_holes((h, w), model, fraction, seed=seed, image=rng.random((h, w)),
+                       range_m=r)
+    assert valid.shape == (h, w) and valid.dtype == bool
+    if fraction == 0:
+        assert valid.all()
+
+
+@FAST
+@given(h=st.integers(1, 25), w=st.integers(1, 25), method=st.sampled_from(
+    sorted(FILL_METHODS)), seed=st.integers(0, 2**31))
+def test_fill_holes_fills_everything_within_the_valid_range(h, w, method, seed):
+    rng = np.random.default_rng(seed)
+    values = rng.uniform(2, 9, (h, w))
+    valid = rng.random((h, w)) < 0.5
+    valid.flat[rng.integers(h * w)] = True
+    out = fill_holes(values, valid, method=method)
+    assert out.shape == (h, w) and out.dtype == np.float64 and np.isfinite(out).all()
+    np.testing.assert_array_equal(out[valid], values[valid])
+    lo, hi = values[valid].min(), values[valid].max()
+    assert out.min() >= lo - 1e-3 * hi and out.max() <= hi * (1 + 1e-3)
