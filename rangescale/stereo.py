@@ -18,7 +18,8 @@ from numpy.typing import ArrayLike, NDArray
 from rangescale._validate import as_image, positive
 from rangescale.camera import StereoRig, _integer, range_from_disparity
 
-#: Bit pattern of float32 +inf: as int32, every finite non-negative float is below it.
+#: Bit pattern of float32 +inf: as uint32, every finite non-negative float is below it,
+#: and every negative one (a running sum that rounded below zero) above it.
 _INF_BITS = 0x7F800000
 
 
@@ -177,8 +178,10 @@ def stereo_match(left: ArrayLike, right: ArrayLike, max_disparity: int, *, windo
     sum over a ring of the last ``window`` rows) and filters them horizontally; the
     winner of both images comes from that one (D, W) slice of costs (the right image's
     pixel ``x`` sees the costs ``S_d(x + d)``), with the disparity packed into the low
-    bits of the float's bit pattern so that one integer minimum gives value and index.
-    The costs at ``d - 1`` and ``d + 1`` of the winner give the subpixel parabola
+    bits of the float's bit pattern so that one unsigned integer minimum gives value and
+    index (costs keep ``23 - max(8, log2 D)`` mantissa bits, a relative error of at
+    most 2**-15 for D <= 256; a running sum that rounds below zero sorts last). The costs
+    at ``d - 1`` and ``d + 1`` of the winner give the subpixel parabola
     ``d* = d + (S- - S+) / (2 (S- - 2 S0 + S+))``. Memory is about ``window + 2`` slices
     of (D, W) float32, whatever the image height.
 
@@ -218,12 +221,13 @@ def stereo_match(left: ArrayLike, right: ArrayLike, max_disparity: int, *, windo
     packed_l, packed_r, s_minus, s_plus = _match(L, R, d_lo, d_hi, win)
     low = (1 << _index_bits(d_hi - d_lo + 1)) - 1
     found = packed_l < _INF_BITS
-    best_d = np.where(found, d_lo + (packed_l & low), -1)
+    best_d = np.where(found, d_lo + (packed_l & low).astype(np.int64), -1)
     # Where nothing was found the bit patterns are NaNs, some signalling: mask them first.
-    best = np.where(found, (packed_l & ~low).view(np.float32), np.float32(np.nan))
-    s_minus = np.where(s_minus.view(np.int32) < _INF_BITS, s_minus, np.float32(np.inf))
-    s_plus = np.where(s_plus.view(np.int32) < _INF_BITS, s_plus, np.float32(np.inf))
-    best_rd = np.where(packed_r < _INF_BITS, d_lo + (packed_r & low), -1)
+    best = np.where(found, (packed_l & np.uint32(~low & 0xFFFFFFFF)).view(np.float32),
+                    np.float32(np.nan))
+    s_minus = np.where(s_minus.view(np.uint32) < _INF_BITS, s_minus, np.float32(np.inf))
+    s_plus = np.where(s_plus.view(np.uint32) < _INF_BITS, s_plus, np.float32(np.inf))
+    best_rd = np.where(packed_r < _INF_BITS, d_lo + (packed_r & low).astype(np.int64), -1)
 
     interior = found & (best_d > d_lo) & (best_d < d_hi) & (s_minus < np.inf) & \
         (s_plus < np.inf)
@@ -278,10 +282,10 @@ def _index_bits(n: int) -> int:
 
 
 def _match(L: NDArray[np.float32], R: NDArray[np.float32], d_lo: int, d_hi: int,
-           win: int) -> tuple[NDArray[np.int32], NDArray[np.int32], NDArray, NDArray]:
+           win: int) -> tuple[NDArray[np.uint32], NDArray[np.uint32], NDArray, NDArray]:
     """Winner-take-all for both images.
 
-    Returns the packed winning costs of the left and right images (int32 views of the
+    Returns the packed winning costs of the left and right images (uint32 views of the
     window SSD with the disparity index ``d - d_lo`` in the low bits; ``>= _INF_BITS``
     where no disparity could be tried) and the left winner's window SSD at ``d - 1`` and
     ``d + 1`` (float32, inf or NaN where undefined).
@@ -293,8 +297,8 @@ def _match(L: NDArray[np.float32], R: NDArray[np.float32], d_lo: int, d_hi: int,
     # samples R(u - d) for all d are one overlapping view of a left-padded row.
     d_of_k = (d_hi - np.arange(n_d, dtype=np.int32))[:, None]
     # OR-ed into the costs: the index, and +inf's exponent where u < d (no match there).
-    orp = np.where(np.arange(w)[None, :] < d_of_k, _INF_BITS, 0).astype(np.int32)
-    orp |= d_of_k - d_lo
+    orp = np.where(np.arange(w)[None, :] < d_of_k, _INF_BITS, 0).astype(np.uint32)
+    orp |= (d_of_k - d_lo).astype(np.uint32)
     r_pad = np.pad(R, ((0, 0), (d_hi, 0)), mode="edge")
     # One thread: on a shared two-core machine a second thread that restarts the running
     # sums and competes for the cache measured slower (1.6x SGBM against 1.2x).
@@ -306,22 +310,22 @@ def _match_rows(L, r_pad, i0, i1, d_lo, d_hi, win, bits, orp):
     h, w = L.shape
     n_d = d_hi - d_lo + 1
     half = win // 2
-    mask = np.int32(-(1 << bits))
+    mask = np.uint32(0xFFFFFFFF ^ ((1 << bits) - 1))
     ring = np.empty((win, n_d, w), np.float32)  # squared differences of the last rows
     vsum = np.empty((n_d, w), np.float32)
     # The cost slice and one row of +inf after it, for the right image's diagonal view.
     buf = np.full((n_d + 1, w), np.inf, np.float32)
     cost = buf[:n_d]
-    cost_i = cost.view(np.int32)
-    flat = buf.view(np.int32).reshape(-1)
+    cost_i = cost.view(np.uint32)
+    flat = buf.view(np.uint32).reshape(-1)
     # Right pixel x at disparity d is left pixel x + d: slice k, column x + d_hi - k.
     right_view = as_strided(flat[d_hi:], shape=(n_d, w), strides=((w - 1) * 4, 4))
     kernel = np.ones((1, win), np.float32)
     n = i1 - i0
-    out_l = np.empty((n, w), np.int32)
-    out_r = np.empty((n, w), np.int32)
-    s_minus = np.empty((n, w), np.int32)
-    s_plus = np.empty((n, w), np.int32)
+    out_l = np.empty((n, w), np.uint32)
+    out_r = np.empty((n, w), np.uint32)
+    s_minus = np.empty((n, w), np.uint32)
+    s_plus = np.empty((n, w), np.uint32)
     cols = np.arange(w)
     low = (1 << bits) - 1
     # shifted[j, k, u] = R(j, u - d) for d = d_hi - k: one overlapping view of the padding.
@@ -352,7 +356,7 @@ def _match_rows(L, r_pad, i0, i1, d_lo, d_hi, win, bits, orp):
         np.minimum.reduce(right_view, axis=0, out=out_r[r])
         # The diagonal view wraps for the last column; its only candidate is d = 0.
         out_r[r, -1] = cost_i[n_d - 1, -1] if d_lo == 0 else _INF_BITS
-        k = (d_hi - d_lo) - (out_l[r] & low)
+        k = (d_hi - d_lo) - (out_l[r] & low).astype(np.intp)
         s_minus[r] = cost_i[np.minimum(k + 1, n_d - 1), cols] & mask  # d - 1: slice k + 1
         s_plus[r] = cost_i[np.maximum(k - 1, 0), cols] & mask
     return out_l, out_r, s_minus.view(np.float32), s_plus.view(np.float32)
