@@ -19,8 +19,16 @@ run: bootstrap
 test: bootstrap
 	$(PY) -m pytest -q $(PYTEST_ARGS)
 
+# `make bench`, `make bench BENCH=canny`, or `make bench canny stereo`.
+BENCH ?= $(filter-out bench,$(MAKECMDGOALS))
 bench: bootstrap
 	$(PY) -m benchmarks $(BENCH)
+
+# The names after `make bench` are benchmarks, not targets.
+ifeq (bench,$(firstword $(MAKECMDGOALS)))
+$(filter-out bench,$(MAKECMDGOALS)):
+	@:
+endif
 
 lint: bootstrap
 	$(VENV)/bin/ruff check .

@@ -379,8 +379,7 @@ def holes_task(job: TaskJob) -> dict:
     recognition errors (frames with ordnance), through the same pipeline as Table 1."""
     from harness import plugins
     from harness.edge_eval import precision_recall
-    from rangescale import scale_from_range
-    from rangescale.holes import make_holes
+    from rangescale import make_holes, scale_from_range
 
     exp = job.experiment
     ev = exp.evaluation

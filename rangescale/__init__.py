@@ -27,8 +27,9 @@ from rangescale.camera import (
     range_from_disparity,
 )
 from rangescale.corners import Corners, Foerstner, detect_corners, foerstner
+from rangescale.detectors import Detector
 from rangescale.edges import EdgeResult, canny, detect_edges
-from rangescale.holes import FILL_METHODS, fill_holes
+from rangescale.holes import FILL_METHODS, fill_holes, make_holes
 from rangescale.lindeberg import lindeberg_scale
 from rangescale.recognition import (
     SMALL_BOMB_SIZE,
@@ -52,7 +53,7 @@ from rangescale.scale import (
     scale_from_range,
     smooth,
 )
-from rangescale.stereo import Disparity, stereo_match, stereo_metrics
+from rangescale.stereo import Disparity, StereoMetrics, stereo_match, stereo_metrics
 
 __all__ = [
     "FILL_METHODS",
@@ -61,6 +62,7 @@ __all__ = [
     "Chains",
     "Corners",
     "Cues",
+    "Detector",
     "Disparity",
     "EdgeResult",
     "Foerstner",
@@ -70,6 +72,7 @@ __all__ = [
     "ScaleBank",
     "ScaleMap",
     "Segments",
+    "StereoMetrics",
     "StereoRig",
     "baseline_edges",
     "canny",
@@ -86,6 +89,7 @@ __all__ = [
     "gradient_magnitude",
     "lindeberg_scale",
     "link_edges",
+    "make_holes",
     "marr_hildreth",
     "merge_collinear",
     "merge_duplicates",
