@@ -23,7 +23,7 @@ def as_image(image: ArrayLike, name: str = "image") -> NDArray[np.float32]:
     """
     a = np.asarray(image)
     if a.dtype.kind == "c":
-        raise TypeError(f"`{name}` is complex ({a.dtype}); pass the real part or the "
+        raise TypeError(f"`{name}` has complex dtype {a.dtype}; pass the real part or the "
                         "magnitude explicitly")
     if a.dtype.kind not in "buif":
         raise TypeError(f"`{name}` has unsupported dtype {a.dtype}; use an integer, bool "

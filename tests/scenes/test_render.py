@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import scenes.render as render_mod
-from scenes import FrameCache, NoiseSpec, ObjectSpec, RigSpec, SceneSpec, family_specs
+from scenes import NoiseSpec, ObjectSpec, RigSpec, SceneSpec, family_specs, frame_cache
 from scenes.families import TABLE1_PRESET
 from scenes.meshes import ORDNANCE_PRESETS
 from scenes.render import render
@@ -97,7 +97,7 @@ def test_same_spec_same_bytes_and_seeds_differ():
 
 def test_cache_returns_saved_frame_without_rendering(tmp_path):
     spec = family_specs("dotplane", 1, seed=2)[0]
-    cache = FrameCache(tmp_path)
+    cache = frame_cache(tmp_path)
     before = render_mod.RENDER_COUNT
     first = cache.get(spec)
     assert render_mod.RENDER_COUNT == before + 1
