@@ -4,7 +4,7 @@ PY      := $(VENV)/bin/python
 HARNESS := $(VENV)/bin/harness
 RUN_DIR ?= runs/table1-s0
 
-.PHONY: bootstrap run test bench lint lock test-latest
+.PHONY: bootstrap run test test-slow bench lint lock test-latest
 
 bootstrap:
 	@bash scripts/bootstrap.sh
@@ -18,6 +18,10 @@ run: bootstrap
 
 test: bootstrap
 	$(PY) -m pytest -q $(PYTEST_ARGS)
+
+# The full-size experiments kept out of `make test` (minutes each).
+test-slow: bootstrap
+	$(PY) -m pytest -q -m slow $(PYTEST_ARGS)
 
 # `make bench`, `make bench BENCH=canny`, or `make bench canny stereo`.
 BENCH ?= $(filter-out bench,$(MAKECMDGOALS))
