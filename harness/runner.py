@@ -265,6 +265,7 @@ def _run(exps: dict[int, Experiment], seed_list, run_dir: Path, source, workers,
     failures: list[dict] = []
     interrupted: RunInterrupted | None = None
     stopped_early = False
+    peak_mb = 0.0
     t0 = time.perf_counter()
     with _Signals():
         try:
@@ -285,6 +286,7 @@ def _run(exps: dict[int, Experiment], seed_list, run_dir: Path, source, workers,
                                          "seed": f.seed, "method": m, "type": "MethodError",
                                          "message": text, "traceback": ""})
                     names = _write_figures(run_dir, result.pop("figures", {}))
+                    peak_mb = max(peak_mb, float(result.get("peak_rss_mb", 0.0)))
                     atomic_write_text(task_path(f), json.dumps(
                         {"schema": TASK_SCHEMA, "config_hash": exp.config_hash,
                          "code": digest, "scene": f.spec.name, "scene_hash": f.key,
@@ -319,7 +321,8 @@ def _run(exps: dict[int, Experiment], seed_list, run_dir: Path, source, workers,
         "code": code, "git_revision": code["git_revision"], "packages": _versions(),
         "executor": {"dask": dask} if dask else {"workers": workers},
         "timings": {"wall_s": round(elapsed, 3), "tasks_run": len(todo) - len(failures),
-                    "tasks_reused": reused},
+                    "tasks_reused": reused,
+                    "peak_worker_memory_mb": round(peak_mb, 1) if peak_mb else None},
         "failures": failures, "stopped_early": stopped_early,
         "interrupted": interrupted is not None, "frame_cache": root,
     }

@@ -18,6 +18,7 @@ from __future__ import annotations
 import itertools
 import json
 import math
+import resource
 import time
 from dataclasses import dataclass
 
@@ -435,9 +436,23 @@ def holes_task(job: TaskJob) -> dict:
     return {"rows": rows}
 
 
+@dataclass(frozen=True)
+class _Measured:
+    """A task, with the worker's peak resident memory (MB) added to its result (a class,
+    not a closure, so that it pickles for worker processes)."""
+
+    task: object
+
+    def __call__(self, job: TaskJob) -> dict:
+        out = self.task(job)
+        out["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+        return out
+
+
 #: The task function of each experiment kind.
-TASKS = {"recognition": recognition_task, "edges": edges_task, "corners": corners_task,
-         "salience": salience_task, "holes": holes_task}
+TASKS = {kind: _Measured(fn) for kind, fn in (
+    ("recognition", recognition_task), ("edges", edges_task), ("corners", corners_task),
+    ("salience", salience_task), ("holes", holes_task))}
 
 
 def panel_frames(kind: str, specs: list[SceneSpec]) -> set[int]:
