@@ -6,16 +6,11 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-
-import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
 from reports._io import write_atomic
-from reports.figures import _png, image_grid
+from reports.figures import _figure, _png, fit_xticklabels, image_grid, method_styles
 from reports.tables import band_labels, method_order, to_markdown
 
 
@@ -46,19 +41,27 @@ def summarise_edges(results: pd.DataFrame, bands: list[float],
 
 
 def f_versus_range(band_table: pd.DataFrame) -> bytes:
-    fig, ax = plt.subplots(figsize=(6.4, 3.6))
+    """F per range band, one line per method (``variable`` bold, black), as PNG bytes.
+
+    ``band_table``: a ``method`` column and one column of F per band. The key sits right
+    of the axes, so it covers no line however many methods there are.
+    """
     labels = [c for c in band_table.columns if c != "method"]
     x = np.arange(len(labels))
-    for _, row in band_table.iterrows():
-        bold = row["method"] in ("variable",)
-        ax.plot(x, [row[c] for c in labels], marker="o", lw=2.5 if bold else 1.2,
-                label=row["method"])
+    methods = [str(m) for m in band_table["method"]]
+    fig = _figure(max(5.0, 1.2 * len(labels) + 2.4), 3.6)
+    ax = fig.subplots()
+    for (_, row), style in zip(band_table.iterrows(), method_styles(methods), strict=True):
+        ax.plot(x, [row[c] for c in labels], **style)
     ax.set_xticks(x, labels)
     ax.set_xlabel("range band")
     ax.set_ylabel("F (2 px, one-to-one)")
-    ax.set_ylim(0, 1)
-    ax.legend(fontsize=7, ncol=2, frameon=False)
+    ax.set_ylim(0, 1.02)
+    ax.grid(axis="y", color="0.9", lw=0.6)
+    ax.legend(fontsize=8, frameon=False, loc="upper left", bbox_to_anchor=(1.01, 1),
+              borderaxespad=0, ncol=2 if len(methods) > 14 else 1)
     ax.spines[["top", "right"]].set_visible(False)
+    fit_xticklabels(fig, ax)
     return _png(fig)
 
 
@@ -73,15 +76,33 @@ def density_versus_range(results: pd.DataFrame, bands) -> tuple[pd.DataFrame, by
         rows.append({"method": m, **dict(zip(labels, np.round(d, 3), strict=True)),
                      "flatness_sd_log": round(cv, 3)})
     table = pd.DataFrame(rows)
-    fig, ax = plt.subplots(figsize=(6.4, 3.6))
-    for _, row in table.iterrows():
-        ax.semilogy(range(len(labels)), [row[c] for c in labels], marker="o",
-                    label=row["method"])
-    ax.set_xticks(range(len(labels)), labels)
+    methods = table["method"].astype(str).tolist()
+    fig = _figure(max(5.0, 1.1 * len(labels) + 2.4), 3.6)
+    ax = fig.subplots()
+    ax.set_yscale("log")
+    x = np.arange(len(labels))
+    values = table[labels].to_numpy(float)
+    n = len(methods)
+    for i, (v, style) in enumerate(zip(values, method_styles(methods), strict=True)):
+        # A band without corners has no place on a log axis: the line breaks there and a
+        # hollow triangle on the bottom edge marks it (rather than a drop to -infinity).
+        ax.plot(x, np.where(v > 0, v, np.nan), **style)
+        zero = np.flatnonzero(v == 0)
+        if zero.size:
+            # Side by side when several methods have no corners in the same band.
+            ax.plot(x[zero] + 0.06 * (i - (n - 1) / 2), np.zeros(zero.size), ls="none",
+                    marker="v", ms=6, mfc="none", mec=style["color"], clip_on=False,
+                    transform=ax.get_xaxis_transform())
+    if (values == 0).any():
+        ax.plot([], [], ls="none", marker="v", mfc="none", mec="0.3", label="no corners")
+    ax.set_xticks(x, labels)
     ax.set_xlabel("range band")
     ax.set_ylabel("corners per m$^2$ of ground")
-    ax.legend(fontsize=8, frameon=False)
+    ax.grid(axis="y", color="0.9", lw=0.6)
+    ax.legend(fontsize=8, frameon=False, loc="upper left", bbox_to_anchor=(1.01, 1),
+              borderaxespad=0)
     ax.spines[["top", "right"]].set_visible(False)
+    fit_xticklabels(fig, ax)
     return table, _png(fig)
 
 

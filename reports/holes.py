@@ -6,14 +6,11 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import pandas as pd
+from matplotlib.ticker import MaxNLocator
 
 from reports._io import write_atomic
-from reports.figures import _png
+from reports.figures import _figure, _png
 from reports.tables import to_markdown
 
 METRICS = {"range_rel_error": "median relative range error on holes",
@@ -23,21 +20,48 @@ METRICS = {"range_rel_error": "median relative range error on holes",
 
 
 def curves(results: pd.DataFrame, metric: str) -> bytes:
+    """``metric`` against hole fraction, one panel per hole model, one line per fill
+    method (mean over frames; counts summed), as PNG bytes.
+
+    Fills often give the same numbers; each later line is drawn thinner, with a smaller
+    marker of its own shape, over the earlier ones, so coinciding lines stay visible.
+    The key sits right of the panels.
+    """
+    if metric not in METRICS:
+        raise ValueError(f"metric must be one of {sorted(METRICS)}; got {metric!r}")
     models = [m for m in dict.fromkeys(results["model"]) if m != "matcher"]
-    fig, axes = plt.subplots(1, len(models), figsize=(3.0 * len(models), 2.8), sharey=True,
-                             squeeze=False)
+    if not models:
+        raise ValueError("results has no hole model other than 'matcher'")
+    fills = list(dict.fromkeys(results["fill"]))
+    style = {f: {"lw": max(0.9, 3.0 - 0.6 * i), "ms": max(3.0, 8.0 - 1.4 * i),
+                 "marker": "osD^vP*X"[i % 8], "color": f"C{i % 10}", "label": str(f),
+                 "ls": "-" if i < 10 else "--", "alpha": 0.9}
+             for i, f in enumerate(fills)}
+    fig = _figure(2.6 * len(models) + 1.3, 2.9)
+    axes = fig.subplots(1, len(models), sharey=True, squeeze=False)[0]
     count = metric in ("false_negatives", "false_positives")
-    for ax, model in zip(axes[0], models, strict=True):
+    for ax, model in zip(axes, models, strict=True):
         sub = results[results["model"] == model]
         for fill, g in sub.groupby("fill", sort=False):
             grouped = g.groupby("fraction")[metric]
             line = grouped.sum(min_count=1) if count else grouped.mean()
             if line.notna().any():
-                ax.plot(line.index, line.values, marker="o", ms=3, label=fill)
-        ax.set_title(model, fontsize=9)
-        ax.set_xlabel("hole fraction")
-    axes[0][0].set_ylabel(METRICS[metric], fontsize=8)
-    axes[0][-1].legend(fontsize=7, frameon=False)
+                ax.plot(line.index, line.values, **style[fill])
+        ax.set_title(str(model), fontsize=9)
+        ax.set_xlabel("hole fraction", fontsize=9)
+        ax.tick_params(labelsize=8)
+        ax.xaxis.set_major_locator(MaxNLocator(nbins=4))
+        ax.grid(axis="y", color="0.9", lw=0.6)
+        ax.spines[["top", "right"]].set_visible(False)
+    axes[0].set_ylabel(METRICS[metric], fontsize=8)
+    if count:
+        # Counts: whole numbers from zero, not a +-4 % band around one value.
+        axes[0].yaxis.set_major_locator(MaxNLocator(integer=True))
+        axes[0].set_ylim(bottom=0)
+    drawn = {t: h for ax in axes for h, t in zip(*ax.get_legend_handles_labels(),
+                                                  strict=True)}
+    fig.legend(list(drawn.values()), list(drawn), loc="outside right upper", fontsize=8,
+               frameon=False, title="fill", title_fontsize=8)
     return _png(fig)
 
 
