@@ -131,7 +131,8 @@ def fn_fp_figure(table: pd.DataFrame) -> Figure:
     methods = [str(m) for m in table["method"]]
     n = len(methods)
     x = np.arange(n)
-    fig = _figure(max(4.5, 1.4 + 0.75 * n), 3.6)
+    width = max(4.5, 1.4 + 0.75 * n)
+    fig = _figure(width, 3.6)
     ax = fig.subplots()
     w = 0.38
     fn = ax.bar(x - w / 2, table["false_negatives"], w, color=_FN_COLOUR,
@@ -140,18 +141,17 @@ def fn_fp_figure(table: pd.DataFrame) -> Figure:
                 label="false positives (this run)")
     for bars in (fn, fp):
         ax.bar_label(bars, fontsize=7, padding=1)
-    if "paper_fn" in table and "paper_fp" in table:
-        for offset, col in ((-w / 2, "paper_fn"), (w / 2, "paper_fp")):
-            values = pd.to_numeric(table[col], errors="coerce").to_numpy(float)
-            has = np.isfinite(values)
-            # Only where the paper has a number: a zero-height outline would read as "0".
-            ax.bar(x[has] + offset, values[has], w, fill=False, edgecolor="0.15", lw=1.0,
-                   linestyle="--", zorder=3)
-        handles, _ = ax.get_legend_handles_labels()
+    handles, _ = ax.get_legend_handles_labels()
+    paper = [pd.to_numeric(table[c], errors="coerce").to_numpy(float) if c in table
+             else np.full(n, np.nan) for c in ("paper_fn", "paper_fp")]
+    for offset, values in zip((-w / 2, w / 2), paper, strict=True):
+        has = np.isfinite(values)
+        # Only where the paper has a number: a zero-height outline would read as "0".
+        ax.bar(x[has] + offset, values[has], w, fill=False, edgecolor="0.15", lw=1.0,
+               linestyle="--", zorder=3)
+    if any(np.isfinite(v).any() for v in paper):
         handles.append(Patch(fill=False, edgecolor="0.15", linestyle="--",
                              label="Olson (2000), Table 1: 48 real images"))
-    else:
-        handles, _ = ax.get_legend_handles_labels()
     ax.set_xticks(x, methods, fontsize=9)
     ax.set_xlim(-0.6, n - 0.4)
     ax.set_xlabel("smoothing scale (pixels) or method")
@@ -161,8 +161,10 @@ def fn_fp_figure(table: pd.DataFrame) -> Figure:
     ax.yaxis.set_major_locator(MaxNLocator(integer=True))
     ax.margins(y=0.08)
     ax.spines[["top", "right"]].set_visible(False)
-    # Above the axes, so it can cover no bar.
-    ax.legend(handles=handles, loc="lower left", bbox_to_anchor=(0, 1.01), ncol=3,
+    # Above the axes, so it covers no bar; on one line when it fits (about 1.9 in an
+    # entry), else stacked.
+    ax.legend(handles=handles, loc="lower left", bbox_to_anchor=(0, 1.01),
+              ncol=len(handles) if 1.9 * len(handles) < width - 0.6 else 1,
               frameon=False, fontsize=8, borderaxespad=0, handlelength=1.4,
               columnspacing=1.2)
     fit_xticklabels(fig, ax)
