@@ -33,6 +33,8 @@ def curves(results: pd.DataFrame, metric: str) -> bytes:
     if not models:
         raise ValueError("results has no hole model other than 'matcher'")
     fills = list(dict.fromkeys(results["fill"]))
+    punched = results[results["model"] != "matcher"]
+    fractions = sorted(float(f) for f in punched["fraction"].dropna().unique())
     style = {f: {"lw": max(0.9, 3.0 - 0.6 * i), "ms": max(3.0, 8.0 - 1.4 * i),
                  "marker": "osD^vP*X"[i % 8], "color": f"C{i % 10}", "label": str(f),
                  "ls": "-" if i < 10 else "--", "alpha": 0.9}
@@ -50,7 +52,13 @@ def curves(results: pd.DataFrame, metric: str) -> bytes:
         ax.set_title(str(model), fontsize=9)
         ax.set_xlabel("hole fraction", fontsize=9)
         ax.tick_params(labelsize=8)
-        ax.xaxis.set_major_locator(MaxNLocator(nbins=4))
+        if len(fractions) <= 6:
+            # The fractions the run tried (also 0, where some metrics have no value).
+            ax.set_xticks(fractions, [f"{f:g}" for f in fractions])
+            span = fractions[-1] - fractions[0] or 1.0
+            ax.set_xlim(fractions[0] - 0.05 * span, fractions[-1] + 0.05 * span)
+        else:
+            ax.xaxis.set_major_locator(MaxNLocator(nbins=5))
         ax.grid(axis="y", color="0.9", lw=0.6)
         ax.spines[["top", "right"]].set_visible(False)
     axes[0].set_ylabel(METRICS[metric], fontsize=8)

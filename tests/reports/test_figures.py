@@ -237,6 +237,9 @@ def _hole_results(rng) -> pd.DataFrame:
     for model, fill, fraction, _frame in itertools.product(
             ["dropout", "blobs", "texture", "occlusion", "margin", "matcher"],
             ["nearest", "inpaint", "diffusion", "none"], [0.0, 0.1, 0.3], range(2)):
+        if model == "matcher":
+            # Measured, not designed, fractions: they must not reach the x axis.
+            fraction = round(0.2765 + 0.1 * fraction, 4)
         rows.append({"model": model, "fill": fill, "fraction": fraction,
                      "edge_f": 0.6 + 0.1 * rng.random(),
                      "false_negatives": float(rng.integers(0, 2)) if fill != "none" else np.nan})
@@ -254,6 +257,8 @@ def test_hole_curves(monkeypatch, rng, metric):
     _key_clear_of_axes(fig)
     assert [a.get_title() for a in fig.axes] == ["dropout", "blobs", "texture", "occlusion",
                                                  "margin"]
+    for ax in fig.axes:
+        np.testing.assert_allclose(ax.get_xticks(), [0.0, 0.1, 0.3])
     fills = [t.get_text() for t in fig.legends[0].get_texts()]
     assert fills == (["nearest", "inpaint", "diffusion", "none"] if metric == "edge_f"
                      else ["nearest", "inpaint", "diffusion"])
