@@ -90,10 +90,10 @@ def _edge_panel(run: Path, manifest: dict) -> dict | None:
     rows = [[i for i, _ in keep[k:k + per_row]] for k in range(0, len(keep), per_row)]
     names = [[t for _, t in keep[k:k + per_row]] for k in range(0, len(keep), per_row)]
     while len(rows[-1]) < per_row:
-        rows[-1].append(np.zeros_like(left))
+        rows[-1].append(None)
         names[-1].append("")
-    return {"images": rows, "row_titles": [" / ".join(n for n in r if n) for r in names],
-            "col_titles": ["" for _ in range(per_row)]}
+    return {"images": rows, "row_titles": ["" for _ in rows],
+            "col_titles": ["" for _ in range(per_row)], "titles": names}
 
 
 def _photo_panel(run: Path) -> dict | None:
