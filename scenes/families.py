@@ -31,21 +31,20 @@ def frame_seeds(seed: int, count: int) -> list[int]:
     return [int(s) for s in np.random.SeedSequence(int(seed)).generate_state(int(count))]
 
 
+#: An object's range must exceed the drop from the camera to its centre by this much
+#: (metres): nearer, it would lie almost below the camera, under the bottom of the view.
+NEAR_MARGIN_M = 0.5
+
+
 def _fits(rig_spec: RigSpec, obj: ObjectSpec, margin: float = 8.0) -> bool:
     """Whether the object's axis end points land inside the left image (flat ground)."""
     rig = build_rig(rig_spec)
-    h = rig.left_pose[2, 3] - obj.diameter / 2
-    if obj.range_m <= h + 0.5:
+    if obj.range_m <= rig.height - obj.diameter / 2 + NEAR_MARGIN_M:
         return False
-    d = math.sqrt(obj.range_m**2 - h**2)
-    b, az = math.radians(obj.bearing_deg), math.radians(obj.bearing_deg + obj.yaw_deg)
-    centre = np.array([d * math.sin(b), d * math.cos(b), obj.diameter / 2])
+    centre = rig.ground_point(obj.range_m, obj.bearing_deg, height=obj.diameter / 2)
+    az = math.radians(obj.bearing_deg + obj.yaw_deg)
     axis = 0.5 * obj.length * np.array([math.sin(az), math.cos(az), 0.0])
-    uv = rig.project(np.stack([centre - axis, centre + axis]))
-    cam = rig.camera
-    return bool(np.isfinite(uv).all() and (uv[:, 0] >= margin).all()
-                and (uv[:, 0] < cam.width - margin).all() and (uv[:, 1] >= margin).all()
-                and (uv[:, 1] < cam.height - margin).all())
+    return bool(rig.in_view(np.stack([centre - axis, centre + axis]), margin=margin).all())
 
 
 def _place(rng: np.random.Generator, rig: RigSpec, make: Callable[[float], ObjectSpec]):

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 import trimesh
@@ -98,6 +99,35 @@ def terrain_mesh(height: Heightfield, *, y_max: float, uv_scale: float, uv_angle
     return mesh
 
 
+def vertex_normals(vertices: NDArray, faces: NDArray) -> NDArray[np.float64]:
+    """Angle-weighted vertex normals, ``(N, 3)``, of a triangle mesh.
+
+    The same numbers as ``trimesh.Trimesh(vertices, faces).vertex_normals`` (its own
+    functions, called on plain arrays), without the Trimesh object's hashing and cache
+    bookkeeping, which cost as much as the arithmetic on a 40 000-face terrain.
+
+    Parameters
+    ----------
+    vertices : (N, 3) ndarray
+    faces : (F, 3) int ndarray
+
+    Returns
+    -------
+    (N, 3) float64 ndarray
+        Unit normals; zero for a vertex that no valid face uses.
+    """
+    vertices = np.asarray(vertices, dtype=np.float64)
+    faces = np.asarray(faces)
+    triangles = vertices[faces]
+    normals, valid = trimesh.triangles.normals(triangles)
+    if not valid.all():  # degenerate faces get a zero normal, as in trimesh
+        padded = np.zeros((len(faces), 3))
+        padded[valid] = normals
+        normals = padded
+    return trimesh.geometry.weighted_vertex_normals(
+        len(vertices), faces, normals, trimesh.triangles.angles(triangles))
+
+
 def ordnance_mesh(preset: OrdnancePreset, length: float, diameter: float,
                   segments: int = 48) -> trimesh.Trimesh:
     """A body of revolution along +x, centred at the origin: tail cone (-x), cylinder,
@@ -135,14 +165,23 @@ def rock_mesh(rng: np.random.Generator, length: float, height: float,
               elongation: float = 1.0) -> trimesh.Trimesh:
     """An irregular rock: a noisy ellipsoid ``length`` long (x), ``length / elongation``
     wide and ``height`` tall, its base at z = 0."""
-    sphere = trimesh.creation.icosphere(subdivisions=2)
-    v = sphere.vertices.copy()
+    unit_v, unit_f = _icosphere(2)
+    v = unit_v.copy()
     bumps = 1 + 0.18 * np.sin(v @ rng.normal(0, 2.5, (3, 4)) + rng.uniform(0, 6, 4)).mean(1)
     v *= bumps[:, None]
     v *= np.array([length / 2, length / (2 * elongation), height / 2])
     v[:, 2] = np.maximum(v[:, 2], -0.25 * height)  # flattened base, partly sunk
     v[:, 2] += 0.25 * height
-    return trimesh.Trimesh(v, sphere.faces, process=False)
+    return trimesh.Trimesh(v, unit_f.copy(), process=False)
+
+
+@lru_cache(maxsize=2)
+def _icosphere(subdivisions: int) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    """The unit icosphere's vertices and faces, made once (every rock starts from it)."""
+    sphere = trimesh.creation.icosphere(subdivisions=subdivisions)
+    vertices, faces = np.array(sphere.vertices), np.array(sphere.faces)
+    vertices.flags.writeable = faces.flags.writeable = False
+    return vertices, faces
 
 
 def stick_mesh(length: float, diameter: float) -> trimesh.Trimesh:

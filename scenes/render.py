@@ -1,9 +1,26 @@
-"""Rendering a SceneSpec into a Frame: pyrender on OSMesa, one renderer per process."""
+"""Rendering a SceneSpec into a Frame: pyrender on OSMesa, one renderer per process.
+
+:func:`render` runs five named steps:
+
+1. :func:`_place_objects`: world poses of the spec's objects and of the scattered rocks.
+2. :func:`_build_stage`: the pyrender scene: terrain, objects, merged clutter, the sun and
+   the sky light, the camera.
+3. :func:`_render_views`: the GL passes: left colour and depth, left segmentation (only
+   when the scene holds more than the terrain), right colour and depth, and for dot
+   planes a flat pass of the dot labels.
+4. :func:`_ground_truth`: depth, range, disparity, instance ids, visibility in the right
+   view, occluding and albedo edges, and the noisy grey images.
+5. :func:`_records`: one record per object, and one for the clutter.
+"""
 
 from __future__ import annotations
 
 import atexit
 import math
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
 from functools import lru_cache
 
 import cv2
@@ -11,6 +28,7 @@ import numpy as np
 import trimesh
 from numpy.typing import NDArray
 
+from rangescale.camera import PinholeCamera
 from scenes.frame import Frame, with_derived
 from scenes.gl import load_pyrender, open_renderer
 from scenes.meshes import (
@@ -20,6 +38,7 @@ from scenes.meshes import (
     rock_mesh,
     stick_mesh,
     terrain_mesh,
+    vertex_normals,
 )
 from scenes.rig import VehicleRig, build_rig
 from scenes.spec import ObjectSpec, SceneSpec, substream
@@ -34,8 +53,61 @@ GRAVEL_VARIANTS = 1
 #: Instance id shared by all scattered clutter rocks (merged into one mesh: drawing
 #: hundreds of nodes is what makes pyrender slow).
 CLUTTER_ID = 1000
+#: Instance id of the terrain (0 is "nothing hit"; objects count from 2).
+TERRAIN_ID = 1
+#: World size of one dot-texture tile, metres (the 5 mm texel of the gravel, 400 texels).
+DOT_TILE_M = 2.0
 
-_TERRAIN_ID = 1
+#: How far ahead the terrain reaches, metres. The top row of the default rig looks 0.35
+#: degrees below the horizon and meets flat ground 245 m ahead; 400 m leaves room for
+#: relief and for rigs tilted a little less, so the view never shows the terrain's edge.
+TERRAIN_REACH_M = 400.0
+#: Near clip plane, metres: as far as the scene allows, since depth resolution is
+#: ``Z**2 / (ZNEAR_M * 2**24)`` (1e-4 m at 30 m). The nearest visible ground of the
+#: default rig is about 2 m away (1.6 m on a warped dot plane).
+ZNEAR_M = 0.5
+#: Far clip plane, metres: past the terrain's far corners (TERRAIN_REACH_M ahead and 264 m
+#: to the side, 479 m away), so no rendered surface is clipped.
+ZFAR_M = 500.0
+
+#: Background where no surface is hit (linear RGBA, a pale sky); the default view is all
+#: ground, so it shows only for rigs that see past TERRAIN_REACH_M.
+BACKGROUND_RGBA = (0.75, 0.78, 0.82, 1.0)
+#: Uniform ambient light (linear RGB): lifts shadowed sides off black.
+AMBIENT_RGB = (0.2, 0.2, 0.2)
+#: Sun intensity (pyrender units). With the sky and ambient light, sunlit gravel renders
+#: at 100-190 of 255 on average and under 0.2% of the pixels saturate.
+SUN_INTENSITY = 3.0
+#: Sky light from straight above, 40% of the sun: sides turned from the sun still shade
+#: with their normal, as under a real sky, instead of going flat under ambient light.
+SKY_INTENSITY = 1.2
+#: Range of the sun's elevation, degrees: high enough that objects cast no long shadows
+#: (there are no shadow passes), low enough to model their sides.
+SUN_ELEVATION_DEG = (35.0, 65.0)
+
+#: Visibility in the right view: the depth there, at the left pixel's reprojection rounded
+#: to the nearest column, may differ from the left depth by this fraction of Z (a surface
+#: slanted sideways changes depth across the up-to-half-pixel rounding) ...
+VISIBLE_REL_TOL = 0.01
+#: ... plus this many metres (the depth buffer's resolution at 40 m, with margin).
+VISIBLE_ABS_TOL_M = 0.02
+
+#: Display gamma of the renderer's 8-bit output, undone to get linear intensities.
+DISPLAY_GAMMA = 2.2
+#: Rec. 709 luminance weights of linear RGB.
+LUMA_WEIGHTS = np.array([0.2126, 0.7152, 0.0722], np.float32)
+#: 8-bit value to linear intensity, the same numbers as computing the power per pixel.
+_LINEAR_LUT = (np.arange(256, dtype=np.float32) / 255.0) ** DISPLAY_GAMMA
+
+#: Clutter rocks: size (longest axis) range in metres, drawn log-uniformly ...
+ROCK_SIZE_M = (0.05, 0.4)
+#: ... range from the camera, metres, uniform ...
+ROCK_RANGE_M = (3.0, 30.0)
+#: ... and bearing as a fraction of the half field of view, keeping them off the border.
+ROCK_BEARING_FRACTION = 0.9
+#: Pixels a rock's ground point must keep from the image border.
+ROCK_BORDER_PX = 2.0
+
 _renderer = None
 _renderer_size: tuple[int, int] | None = None
 #: Number of frames this process has rendered (the cache tests count renders).
@@ -50,8 +122,32 @@ def _get_renderer(width: int, height: int):
         else:
             atexit.register(_release_renderer)
         _renderer = open_renderer(width, height)
+        _compile_shaders_once(_renderer)
         _renderer_size = (width, height)
     return _renderer
+
+
+def _compile_shaders_once(renderer) -> None:
+    """Make ``renderer`` reuse its compiled shader programs.
+
+    pyrender 0.1.45 keys its program cache by ``OpenGL.contextdata.getContext()``, which
+    on OSMesa is a new ctypes pointer object, hashed by identity, on every call: every
+    draw compiled and linked a new program and kept it (nine per frame, 5-10 ms of each
+    pass). A renderer owns one context, so the key without it is exact.
+    """
+    cache = renderer._renderer._program_cache
+    compile_program = cache.get_program
+    programs = {}
+
+    def get_program(vertex_shader, fragment_shader, geometry_shader=None, defines=None):
+        key = (vertex_shader, fragment_shader, geometry_shader,
+               tuple(sorted((defines or {}).items())))
+        if key not in programs:
+            programs[key] = compile_program(vertex_shader, fragment_shader,
+                                            geometry_shader, defines)
+        return programs[key]
+
+    cache.get_program = get_program
 
 
 def _release_renderer() -> None:
@@ -70,7 +166,7 @@ def _texture(kind: str, variant: int, dot_radius: float = 0.0, label: bool = Fal
     if kind == "gravel":
         image = gravel_texture(variant)
     else:
-        albedo, lab = dot_texture(dot_radius, variant=variant)
+        albedo, lab = dot_texture(dot_radius, DOT_TILE_M, variant=variant)
         image = np.repeat(lab[..., None], 3, axis=2) if label else albedo
     return pyrender.Texture(source=image, source_channels="RGB")
 
@@ -81,26 +177,33 @@ def _material(pyrender, colour=(1.0, 1.0, 1.0), texture=None, roughness=1.0):
         roughnessFactor=roughness, doubleSided=True)
 
 
-def _linear_colours(mesh) -> NDArray[np.float32]:
-    """A mesh's sRGB vertex colours as linear RGBA multipliers."""
-    rgba = mesh.visual.vertex_colors.astype(np.float32) / 255.0
-    rgba[:, :3] **= 2.2
-    return rgba
-
-
-def _primitive(pyrender, mesh, material, gain=None):
+def _primitive(pyrender, vertices: NDArray, faces: NDArray, material, *,
+               normals: NDArray | None = None, uv: NDArray | None = None,
+               gain: NDArray | None = None):
     """A pyrender primitive; ``gain`` is (N,) grey or (N, 4) RGBA vertex multipliers."""
     colours = None
     if gain is not None:
         gain = np.asarray(gain, np.float32)
         colours = gain if gain.ndim == 2 else np.concatenate(
             [np.repeat(gain[:, None], 3, 1), np.ones((len(gain), 1))], 1)
+    if normals is None:
+        normals = vertex_normals(vertices, faces)
     return pyrender.Primitive(
-        positions=mesh.vertices.astype(np.float32),
-        normals=mesh.vertex_normals.astype(np.float32),
-        texcoord_0=getattr(mesh.visual, "uv", None),
-        color_0=None if colours is None else colours.astype(np.float32),
-        indices=mesh.faces.astype(np.uint32), material=material)
+        positions=np.asarray(vertices, np.float32), normals=normals.astype(np.float32),
+        texcoord_0=uv, color_0=None if colours is None else colours.astype(np.float32),
+        indices=np.asarray(faces, np.uint32), material=material)
+
+
+@lru_cache(maxsize=16)
+def _ordnance_geometry(preset: str, length: float, diameter: float):
+    """Vertices, faces and normals of an ordnance body (read-only): every frame of a
+    family uses the same few, and building and shading the mesh is the cost."""
+    mesh = ordnance_mesh(ORDNANCE_PRESETS[preset], length, diameter)
+    arrays = (np.array(mesh.vertices), np.array(mesh.faces))
+    out = (*arrays, vertex_normals(*arrays))
+    for a in out:
+        a.flags.writeable = False
+    return out
 
 
 class _Placed:
@@ -109,19 +212,13 @@ class _Placed:
     def __init__(self, obj: ObjectSpec, index: int, height: Heightfield, rig: VehicleRig,
                  rng: np.random.Generator):
         self.spec, self.id = obj, index
-        cam_h = rig.left_pose[2, 3]
         axis_height = (0.5 - obj.buried) * obj.diameter
-        bearing, az = math.radians(obj.bearing_deg), math.radians(obj.bearing_deg + obj.yaw_deg)
-        z_c = 0.0
-        for _ in range(4):  # the range is to the centre, which rests on the relief
-            horiz2 = obj.range_m**2 - (cam_h - z_c - axis_height) ** 2
-            if horiz2 <= 0:
-                raise ValueError(f"object {index} ({obj.kind}): range_m={obj.range_m} is "
-                                 "closer than the ground below the camera")
-            d_h = math.sqrt(horiz2)
-            x, y = d_h * math.sin(bearing), d_h * math.cos(bearing)
-            z_c = float(height(x, y))
-        centre = np.array([x, y, z_c + axis_height])
+        centre = rig.ground_point(obj.range_m, obj.bearing_deg, height=axis_height,
+                                  relief=height)
+        if centre is None:  # the range is to the centre, which rests on the relief
+            raise ValueError(f"object {index} ({obj.kind}): range_m={obj.range_m} is "
+                             "closer than the ground below the camera")
+        az = math.radians(obj.bearing_deg + obj.yaw_deg)
         direction = np.array([math.sin(az), math.cos(az), 0.0])
         ends = centre[:2] + np.outer([-0.5, 0.5], direction[:2] * obj.length)
         dz = float(height(*ends[1]) - height(*ends[0]))  # follow the ground's slope
@@ -135,29 +232,29 @@ class _Placed:
         self.pose[:3, 3] = centre
         self.axis_world = np.stack([centre - axis * obj.length / 2,
                                     centre + axis * obj.length / 2])
-        self.mesh = self._mesh(rng)
+        self.vertices, self.faces, self.normals = self._geometry(rng)
         self.colour, self.roughness = self._look(rng)
-        uv = rig.project(centre[None])[0]
-        cam = rig.camera
-        if not (np.isfinite(uv).all() and 0 <= uv[0] < cam.width and 0 <= uv[1] < cam.height):
+        if not rig.in_view(centre[None])[0]:
+            uv = rig.project(centre[None])[0]
             raise ValueError(f"object {index} ({obj.kind}) at range_m={obj.range_m}, "
                              f"bearing_deg={obj.bearing_deg} is outside the view "
                              f"(centre projects to u={uv[0]:.0f}, v={uv[1]:.0f})")
 
-    def _mesh(self, rng):
+    def _geometry(self, rng):
+        """Object-frame vertices, faces and (for the shared ordnance bodies) normals."""
         o = self.spec
         if o.kind == "ordnance":
-            preset = ORDNANCE_PRESETS.get(o.preset)
-            if preset is None:
+            if o.preset not in ORDNANCE_PRESETS:
                 raise ValueError(f"Unknown ordnance `preset` {o.preset!r}; choose one of "
                                  f"{sorted(ORDNANCE_PRESETS)}")
-            return ordnance_mesh(preset, o.length, o.diameter)
+            return _ordnance_geometry(o.preset, o.length, o.diameter)
         if o.kind == "stick":
-            return stick_mesh(o.length, o.diameter)
-        mesh = rock_mesh(rng, o.length, o.diameter,
-                         elongation=3.0 if o.kind == "elongated_rock" else 1.3)
-        mesh.apply_translation((0, 0, -0.5 * o.diameter))  # centre, like the others
-        return mesh
+            mesh = stick_mesh(o.length, o.diameter)
+        else:
+            mesh = rock_mesh(rng, o.length, o.diameter,
+                             elongation=3.0 if o.kind == "elongated_rock" else 1.3)
+            mesh.apply_translation((0, 0, -0.5 * o.diameter))  # centre, like the others
+        return np.asarray(mesh.vertices), np.asarray(mesh.faces), None
 
     def _look(self, rng):
         # Colours as one would pick them (sRGB), converted to the linear albedo the
@@ -170,6 +267,10 @@ class _Placed:
         else:
             srgb, rough = rng.normal(0.5, 0.08) * np.array([1.0, 0.95, 0.86]), 0.95
         return tuple(np.clip(srgb, 0, 1) ** 2.2), rough
+
+    def world_vertices(self) -> NDArray[np.float64]:
+        """The vertices moved to the object's pose, as trimesh moves them."""
+        return trimesh.transformations.transform_points(self.vertices, self.pose)
 
     def record(self, rig: VehicleRig, instance: NDArray) -> dict:
         o = self.spec
@@ -185,19 +286,37 @@ class _Placed:
         }
 
 
+def _relief(spec: SceneSpec) -> Heightfield:
+    """The ground's height field: the warp of a dot plane, else the terrain relief."""
+    return Heightfield(substream(spec.seed, "relief"),
+                       spec.warp if spec.texture == "dots" else spec.relief)
+
+
+def _place_objects(spec: SceneSpec, rig: VehicleRig,
+                   relief: Heightfield) -> tuple[list[_Placed], list[_Placed]]:
+    """The spec's objects (ids 2, 3, ...) and the scattered clutter rocks, placed."""
+    look_rng = substream(spec.seed, "looks")
+    placed = [_Placed(o, i + 2, relief, rig, look_rng) for i, o in enumerate(spec.objects)]
+    clutter = [_Placed(o, CLUTTER_ID, relief, rig, look_rng)
+               for o in _scatter_rocks(spec, rig)]
+    return placed, clutter
+
+
 def _scatter_rocks(spec: SceneSpec, rig: VehicleRig) -> list[ObjectSpec]:
-    """Clutter: rocks of 5-40 cm placed uniformly over the view, from the seed."""
+    """Clutter: rocks of ROCK_SIZE_M placed uniformly over the view, from the seed."""
     rng = substream(spec.seed, "rocks")
     rocks = []
     cam = rig.camera
     half_fov = math.degrees(math.atan(cam.width / 2 / cam.fx))
+    log_size = (np.log(ROCK_SIZE_M[0]), np.log(ROCK_SIZE_M[1]))
     for _ in range(spec.rocks):
-        size = float(np.exp(rng.uniform(np.log(0.05), np.log(0.4))))
+        size = float(np.exp(rng.uniform(*log_size)))
         kind = "elongated_rock" if rng.random() < 0.25 else "rock"
         for _attempt in range(20):
-            r = float(rng.uniform(3.0, 30.0))
-            b = float(rng.uniform(-0.9, 0.9) * half_fov)
-            if _ground_pixel(rig, r, b) is not None:
+            r = float(rng.uniform(*ROCK_RANGE_M))
+            b = float(rng.uniform(-ROCK_BEARING_FRACTION, ROCK_BEARING_FRACTION) * half_fov)
+            ground = rig.ground_point(r, b)
+            if ground is not None and rig.in_view(ground[None], margin=ROCK_BORDER_PX)[0]:
                 break
         else:
             continue  # no place in view for this rock (a very narrow rig): leave it out
@@ -206,38 +325,241 @@ def _scatter_rocks(spec: SceneSpec, rig: VehicleRig) -> list[ObjectSpec]:
     return rocks
 
 
-def _ground_pixel(rig: VehicleRig, range_m: float, bearing_deg: float):
-    h = rig.left_pose[2, 3]
-    if range_m <= h:
-        return None
-    d = math.sqrt(range_m**2 - h**2)
-    b = math.radians(bearing_deg)
-    uv = rig.project(np.array([[d * math.sin(b), d * math.cos(b), 0.0]]))[0]
+@dataclass
+class _Stage:
+    """A pyrender scene ready to draw, with the nodes the passes need."""
+
+    scene: object  # pyrender.Scene
+    camera: object  # its camera node
+    seg_map: dict  # mesh node -> segmentation colour (instance id in red + 256 green)
+    label_node: object | None  # terrain with the dot labels, hidden but for its pass
+
+    @property
+    def terrain_only(self) -> bool:
+        """Whether the terrain is the only thing to segment (then no SEG pass is drawn)."""
+        return len(self.seg_map) == 1
+
+
+def _id_colour(index: int) -> tuple[int, int, int]:
+    return (index % 256, index // 256, 0)
+
+
+def _build_stage(spec: SceneSpec, rig: VehicleRig, relief: Heightfield,
+                 placed: list[_Placed], clutter: list[_Placed]) -> _Stage:
+    """The scene: terrain, objects, merged clutter, lights, and the left camera."""
+    pyrender = load_pyrender()
+    scene = pyrender.Scene(bg_color=BACKGROUND_RGBA, ambient_light=AMBIENT_RGB)
+    terrain, label = _add_terrain(pyrender, scene, spec, relief)
+    seg_map = {terrain: _id_colour(TERRAIN_ID)}
+    for p in placed:
+        primitive = _primitive(pyrender, p.vertices, p.faces,
+                               _material(pyrender, p.colour, roughness=p.roughness),
+                               normals=p.normals)
+        seg_map[scene.add(pyrender.Mesh([primitive]), pose=p.pose)] = _id_colour(p.id)
+    if clutter:
+        seg_map[_add_clutter(pyrender, scene, clutter)] = _id_colour(CLUTTER_ID)
+    _add_lights(pyrender, scene, spec)
     cam = rig.camera
-    ok = np.isfinite(uv).all() and 2 <= uv[0] < cam.width - 2 and 2 <= uv[1] < cam.height - 2
-    return uv if ok else None
+    camera = pyrender.IntrinsicsCamera(cam.fx, cam.fy, cam.cx + 0.5, cam.cy + 0.5,
+                                       znear=ZNEAR_M, zfar=ZFAR_M)
+    return _Stage(scene, scene.add(camera, pose=rig.gl_pose()), seg_map, label)
+
+
+def _add_terrain(pyrender, scene, spec: SceneSpec, relief: Heightfield):
+    """Add the textured ground; for dot planes also its twin carrying the dot labels.
+
+    The twin shares the geometry and stays hidden except in the label pass; keeping it in
+    the scene keeps both textures resident in the GL context from frame to frame.
+    """
+    uv_rng = substream(spec.seed, "uv")
+    variant = int(uv_rng.integers(GRAVEL_VARIANTS))
+    gravel = spec.texture == "gravel"
+    mesh = terrain_mesh(relief, y_max=TERRAIN_REACH_M,
+                        uv_scale=GRAVEL_TILE_M if gravel else DOT_TILE_M,
+                        uv_angle=float(uv_rng.uniform(0, 2 * np.pi)),
+                        uv_offset=uv_rng.uniform(0, 1, 2),
+                        albedo_field=Heightfield(substream(spec.seed, "albedo"), 1.0,
+                                                 wavelengths=(15.0, 60.0))
+                        if gravel else None)
+    vertices, faces = np.asarray(mesh.vertices), np.asarray(mesh.faces)
+    normals, uv = vertex_normals(vertices, faces), mesh.visual.uv
+    texture = _texture("gravel", variant) if gravel else _texture("dots", 0, spec.dot_radius)
+    terrain = scene.add(pyrender.Mesh([_primitive(
+        pyrender, vertices, faces, _material(pyrender, texture=texture), normals=normals,
+        uv=uv, gain=mesh.metadata.get("vertex_gain"))]))
+    if gravel:
+        return terrain, None
+    labels = _material(pyrender, texture=_texture("dots", 0, spec.dot_radius, label=True))
+    twin = pyrender.Mesh([_primitive(pyrender, vertices, faces, labels, normals=normals,
+                                     uv=uv)], is_visible=False)
+    return terrain, scene.add(twin)
+
+
+def _add_clutter(pyrender, scene, clutter: list[_Placed]):
+    """All clutter rocks as one mesh with per-vertex colours (one draw instead of many)."""
+    vertices = [p.world_vertices() for p in clutter]
+    offsets = np.cumsum([0] + [len(v) for v in vertices[:-1]])
+    faces = np.concatenate([p.faces + o for p, o in zip(clutter, offsets, strict=True)])
+    # The colour as an 8-bit sRGB vertex colour and back to linear, as a textured
+    # trimesh would store it.
+    rgba8 = [np.array([*(np.array(p.colour) ** (1 / 2.2) * 255), 255]).astype(np.uint8)
+             for p in clutter]
+    colours = np.concatenate([np.repeat(c[None], len(v), 0)
+                              for c, v in zip(rgba8, vertices, strict=True)])
+    vertices = np.concatenate(vertices)
+    node = scene.add(pyrender.Mesh([_primitive(
+        pyrender, vertices, faces, _material(pyrender, roughness=0.95),
+        gain=_linear_colours(colours))]))
+    return node
+
+
+def _linear_colours(rgba8: NDArray[np.uint8]) -> NDArray[np.float32]:
+    """sRGB 8-bit vertex colours ``(N, 4)`` as linear RGBA multipliers."""
+    rgba = rgba8.astype(np.float32) / 255.0
+    rgba[:, :3] **= 2.2
+    return rgba
+
+
+def _add_lights(pyrender, scene, spec: SceneSpec) -> None:
+    """The sun, from a seeded direction, and the sky light from straight above."""
+    sun_rng = substream(spec.seed, "sun")
+    elev = math.radians(sun_rng.uniform(*SUN_ELEVATION_DEG))
+    azim = sun_rng.uniform(0, 2 * np.pi)
+    travel = -np.array([math.cos(elev) * math.sin(azim), math.cos(elev) * math.cos(azim),
+                        math.sin(elev)])  # the direction the light travels
+    x = np.cross([0.0, 0.0, 1.0], travel) if abs(travel[2]) < 0.999 else np.array([1.0, 0, 0])
+    x /= np.linalg.norm(x)
+    pose = np.eye(4)
+    pose[:3, :3] = np.stack([x, np.cross(travel, x), -travel], 1)  # lights look down -z
+    scene.add(pyrender.DirectionalLight(intensity=SUN_INTENSITY), pose=pose)
+    scene.add(pyrender.DirectionalLight(intensity=SKY_INTENSITY), pose=np.eye(4))
+
+
+@dataclass
+class _Views:
+    """What the GL passes return (pyrender's arrays: depth is planar Z, 0 for no hit)."""
+
+    left_rgb: NDArray[np.uint8]
+    left_depth: NDArray[np.float32]
+    right_rgb: NDArray[np.uint8]
+    right_depth: NDArray[np.float32]
+    segmentation: NDArray[np.uint8] | None  # None: the terrain is all there is
+    dot_labels: NDArray[np.bool_] | None  # inside a dot (dot planes only)
+
+
+def _render_views(stage: _Stage, rig: VehicleRig, timings: dict | None = None) -> _Views:
+    """Draw the passes; ``timings`` (when given) receives each pass's seconds."""
+    pyrender = load_pyrender()
+    scene, cam = stage.scene, stage.camera
+    r = _get_renderer(rig.camera.width, rig.camera.height)
+    with _timed(timings, "pass: left colour+depth"):
+        left_rgb, left_depth = r.render(scene)
+    segmentation = None
+    if not stage.terrain_only:
+        with _timed(timings, "pass: left segmentation"):
+            segmentation, _ = r.render(scene, pyrender.RenderFlags.SEG, stage.seg_map)
+    scene.set_pose(cam, rig.gl_pose(right=True))
+    with _timed(timings, "pass: right colour+depth"):
+        right_rgb, right_depth = r.render(scene)
+    dot_labels = None
+    if stage.label_node is not None:
+        scene.set_pose(cam, rig.gl_pose())
+        shown = [n for n in scene.mesh_nodes if n.mesh.is_visible]
+        for node in shown:
+            node.mesh.is_visible = False
+        stage.label_node.mesh.is_visible = True
+        with _timed(timings, "pass: left dot labels"):
+            label_rgb, _ = r.render(scene, pyrender.RenderFlags.FLAT)
+        dot_labels = label_rgb[..., 0] > 127
+    return _Views(left_rgb, left_depth, right_rgb, right_depth, segmentation, dot_labels)
+
+
+@contextmanager
+def _timed(timings: dict | None, name: str) -> Iterator[None]:
+    start = time.perf_counter()
+    yield
+    if timings is not None:
+        timings[name] = timings.get(name, 0.0) + time.perf_counter() - start
+
+
+def _rig_record(rig: VehicleRig) -> dict:
+    cam = rig.camera
+    return {"fx": cam.fx, "fy": cam.fy, "cx": cam.cx, "cy": cam.cy, "width": cam.width,
+            "height": cam.height, "baseline": rig.stereo.baseline,
+            "left_pose": rig.left_pose.tolist(), "right_pose": rig.right_pose.tolist()}
+
+
+def _ground_truth(spec: SceneSpec, rig: VehicleRig, views: _Views) -> dict[str, NDArray]:
+    """Every array of the frame (see :data:`scenes.frame.ARRAYS`) from the passes."""
+    depth = np.where(views.left_depth > 0, views.left_depth, np.nan).astype(np.float32)
+    derived = with_derived({"depth": depth}, _rig_record(rig))
+    range_m, disparity = derived["range"], derived["disparity"]
+    instance = _instance(views.segmentation, depth)
+    edges_occ = _boundaries(instance, depth)
+    edges_alb = np.zeros(depth.shape, bool)
+    if views.dot_labels is not None:
+        edges_alb = _label_boundaries(views.dot_labels) & (instance == TERRAIN_ID) & ~edges_occ
+    right_range = (np.where(views.right_depth > 0, views.right_depth, np.nan)
+                   * _ray_norm(rig.camera))
+    return {
+        "left": _noisy(_grey(views.left_rgb), range_m, spec, "noise-left"),
+        "right": _noisy(_grey(views.right_rgb), right_range, spec, "noise-right"),
+        "left_rgb": views.left_rgb, "right_rgb": views.right_rgb, "depth": depth,
+        "range": range_m, "disparity": disparity,
+        "valid": _visible_in_right(depth, disparity, views.right_depth),
+        "instance": instance, "edges_occluding": edges_occ, "edges_albedo": edges_alb,
+    }
+
+
+@lru_cache(maxsize=4)
+def _ray_norm(camera: PinholeCamera) -> NDArray[np.float64]:
+    out = camera.ray_norm()
+    out.flags.writeable = False
+    return out
+
+
+def _instance(segmentation: NDArray[np.uint8] | None, depth: NDArray) -> NDArray[np.int16]:
+    """Instance ids from the segmentation colours (red + 256 green); 0 where nothing was
+    hit. Without a segmentation the terrain is the only surface."""
+    hit = np.isfinite(depth)
+    if segmentation is None:
+        return np.where(hit, TERRAIN_ID, 0).astype(np.int16)
+    instance = segmentation[..., 0].astype(np.int16) + 256 * segmentation[..., 1].astype(np.int16)
+    instance[~hit] = 0
+    return instance
 
 
 def _grey(rgb: NDArray[np.uint8]) -> NDArray[np.float32]:
     """Linear luminance in [0, 1] of the renderer's gamma-encoded output."""
-    lin = (rgb.astype(np.float32) / 255.0) ** 2.2
-    return (lin @ np.array([0.2126, 0.7152, 0.0722], np.float32)).astype(np.float32)
+    return (_LINEAR_LUT[rgb] @ LUMA_WEIGHTS).astype(np.float32)
 
 
 def _noisy(image: NDArray[np.float32], range_m: NDArray, spec: SceneSpec,
            stream: str) -> NDArray[np.float32]:
+    """``image`` blurred, plus Gaussian noise of sd ``sqrt(sensor_sd**2 + (range_sd /
+    R)**2)`` from the seeded ``stream``, clipped to [0, 1]."""
     n = spec.noise
     out = image
     if n.blur_sigma > 0:
         out = cv2.GaussianBlur(out, (0, 0), n.blur_sigma, borderType=cv2.BORDER_REPLICATE)
-    rng = substream(spec.seed, stream)
-    sd = np.full(out.shape, n.sensor_sd, np.float64)
+    sd = n.sensor_sd
     if n.range_sd > 0:
         with np.errstate(divide="ignore", invalid="ignore"):
             extra = np.where(np.isfinite(range_m) & (range_m > 0), n.range_sd / range_m, 0.0)
-        sd = np.sqrt(sd**2 + extra**2)
-    out = out + (sd * rng.standard_normal(out.shape)).astype(np.float32)
-    return np.clip(out, 0.0, 1.0).astype(np.float32)
+        sd = np.sqrt(np.float64(sd) ** 2 + extra**2)  # float64, as extra is float32
+    noise = substream(spec.seed, stream).standard_normal(out.shape)
+    noise *= sd
+    out = out + noise.astype(np.float32)
+    return np.clip(out, 0.0, 1.0, out=out)
+
+
+def _label_boundaries(labels: NDArray) -> NDArray[np.bool_]:
+    """Pixels whose right or lower 4-neighbour has another label (the upper or left pixel
+    of each changing pair)."""
+    out = np.zeros(labels.shape, bool)
+    out[:-1] |= labels[:-1] != labels[1:]
+    out[:, :-1] |= labels[:, :-1] != labels[:, 1:]
+    return out
 
 
 def _boundaries(labels: NDArray, depth: NDArray) -> NDArray[np.bool_]:
@@ -257,8 +579,44 @@ def _boundaries(labels: NDArray, depth: NDArray) -> NDArray[np.bool_]:
     return out
 
 
-def render(spec: SceneSpec) -> Frame:
+def _visible_in_right(depth: NDArray, disparity: NDArray, depth_r: NDArray) -> NDArray:
+    """Left pixels whose scene point the right camera sees (not occluded, in its image).
+
+    The point of left pixel (v, u) lands at u - d in the right image (rectified rig); it
+    is visible when the right depth at the nearest pixel there matches its own depth
+    (both cameras look the same way, so a point has the same Z in both) within
+    ``VISIBLE_REL_TOL * Z + VISIBLE_ABS_TOL_M``.
+    """
+    w = depth.shape[1]
+    hit = np.isfinite(depth)
+    u_r = np.arange(w)[None, :] - np.where(hit, disparity, 0)
+    inside = hit & (u_r >= 0) & (u_r <= w - 1)
+    col = np.clip(np.rint(u_r), 0, w - 1).astype(np.intp)
+    z_r = np.take_along_axis(depth_r, col, axis=1)
+    return inside & (z_r > 0) & (np.abs(z_r - depth) <= VISIBLE_REL_TOL * depth
+                                 + VISIBLE_ABS_TOL_M)
+
+
+def _records(rig: VehicleRig, placed: list[_Placed], clutter: list[_Placed],
+             instance: NDArray) -> list[dict]:
+    """One record per object, then one for all the clutter (when there is any)."""
+    records = [p.record(rig, instance) for p in placed]
+    if clutter:
+        records.append({"id": CLUTTER_ID, "kind": "clutter", "count": len(clutter),
+                        "ranges_m": [round(c.spec.range_m, 3) for c in clutter],
+                        "pixels": int(np.count_nonzero(instance == CLUTTER_ID))})
+    return records
+
+
+def render(spec: SceneSpec, *, timings: dict[str, float] | None = None) -> Frame:
     """Render ``spec``: left and right images, depth, range, disparity, masks, edges.
+
+    Parameters
+    ----------
+    spec : SceneSpec
+    timings : dict, optional
+        When given, receives the seconds spent in each step and each GL pass (keys such
+        as ``"place objects"``, ``"pass: left colour+depth"``), for benchmarks.
 
     Raises
     ------
@@ -269,126 +627,15 @@ def render(spec: SceneSpec) -> Frame:
         When no off-screen GL context can be opened.
     """
     global RENDER_COUNT
-    pyrender = load_pyrender()
     rig = build_rig(spec.rig)
-    cam = rig.camera
-    relief = Heightfield(substream(spec.seed, "relief"),
-                         spec.warp if spec.texture == "dots" else spec.relief)
-    look_rng = substream(spec.seed, "looks")
-    placed = [_Placed(o, i + 2, relief, rig, look_rng) for i, o in enumerate(spec.objects)]
-    clutter = [_Placed(o, CLUTTER_ID, relief, rig, look_rng)
-               for o in _scatter_rocks(spec, rig)]
-
-    uv_rng = substream(spec.seed, "uv")
-    variant = int(uv_rng.integers(GRAVEL_VARIANTS))
-    tile = GRAVEL_TILE_M if spec.texture == "gravel" else 2.0
-    terrain = terrain_mesh(relief, y_max=400.0, uv_scale=tile,
-                           uv_angle=float(uv_rng.uniform(0, 2 * np.pi)),
-                           uv_offset=uv_rng.uniform(0, 1, 2),
-                           albedo_field=Heightfield(substream(spec.seed, "albedo"), 1.0,
-                                                    wavelengths=(15.0, 60.0))
-                           if spec.texture == "gravel" else None)
-    gain = terrain.metadata.get("vertex_gain")
-    if spec.texture == "gravel":
-        ground_tex = _texture("gravel", variant)
-    else:
-        ground_tex = _texture("dots", 0, spec.dot_radius)
-
-    scene = pyrender.Scene(bg_color=(0.75, 0.78, 0.82, 1.0), ambient_light=(0.2,) * 3)
-    terrain_node = scene.add(pyrender.Mesh([_primitive(pyrender, terrain,
-                                                       _material(pyrender, texture=ground_tex),
-                                                       gain)]))
-    seg_map = {terrain_node: (_TERRAIN_ID, 0, 0)}
-    for p in placed:
-        mesh = pyrender.Mesh.from_trimesh(p.mesh, material=_material(pyrender, p.colour,
-                                                                     roughness=p.roughness))
-        node = scene.add(mesh, pose=p.pose)
-        seg_map[node] = (p.id % 256, p.id // 256, 0)
-    if clutter:
-        rocks = []
-        for p in clutter:
-            m = p.mesh.copy()
-            m.apply_transform(p.pose)
-            m.visual = trimesh.visual.ColorVisuals(
-                m, vertex_colors=np.tile([*(np.array(p.colour) ** (1 / 2.2) * 255), 255],
-                                         (len(m.vertices), 1)).astype(np.uint8))
-            rocks.append(m)
-        merged = trimesh.util.concatenate(rocks)
-        node = scene.add(pyrender.Mesh([_primitive(
-            pyrender, merged, _material(pyrender, roughness=0.95), _linear_colours(merged))]))
-        seg_map[node] = (CLUTTER_ID % 256, CLUTTER_ID // 256, 0)
-    sun_rng = substream(spec.seed, "sun")
-    elev, azim = math.radians(sun_rng.uniform(35, 65)), sun_rng.uniform(0, 2 * np.pi)
-    sun_dir = -np.array([math.cos(elev) * math.sin(azim), math.cos(elev) * math.cos(azim),
-                         math.sin(elev)])  # the direction the light travels
-    z = sun_dir
-    x = np.cross([0.0, 0.0, 1.0], z) if abs(z[2]) < 0.999 else np.array([1.0, 0, 0])
-    x /= np.linalg.norm(x)
-    light_pose = np.eye(4)
-    light_pose[:3, :3] = np.stack([x, np.cross(z, x), -z], 1)  # pyrender lights look down -z
-    scene.add(pyrender.DirectionalLight(intensity=3.0), pose=light_pose)
-    # Sky light from straight above: sides turned from the sun still shade with their
-    # normal, as under a real sky, instead of going flat under ambient light alone.
-    scene.add(pyrender.DirectionalLight(intensity=1.2), pose=np.eye(4))
-
-    znear, zfar = 0.5, 500.0  # depth resolution at 30 m: 1e-4 m
-    camera = pyrender.IntrinsicsCamera(cam.fx, cam.fy, cam.cx + 0.5, cam.cy + 0.5,
-                                       znear=znear, zfar=zfar)
-    cam_node = scene.add(camera, pose=rig.gl_pose())
-    r = _get_renderer(cam.width, cam.height)
-    left_rgb, depth_l = r.render(scene)
-    seg, _ = r.render(scene, pyrender.RenderFlags.SEG, seg_map)
-    scene.set_pose(cam_node, rig.gl_pose(right=True))
-    right_rgb, depth_r = r.render(scene)
-    albedo_labels = None
-    if spec.texture == "dots":
-        terrain_node.mesh.primitives[0].material = _material(
-            pyrender, texture=_texture("dots", 0, spec.dot_radius, label=True))
-        scene.set_pose(cam_node, rig.gl_pose())
-        for node in list(scene.mesh_nodes):
-            if node is not terrain_node:
-                scene.remove_node(node)
-        label_rgb, _ = r.render(scene, pyrender.RenderFlags.FLAT)
-        albedo_labels = label_rgb[..., 0] > 127
+    with _timed(timings, "place objects"):
+        relief = _relief(spec)
+        placed, clutter = _place_objects(spec, rig, relief)
+    with _timed(timings, "build scene"):
+        stage = _build_stage(spec, rig, relief, placed, clutter)
+    views = _render_views(stage, rig, timings)
     RENDER_COUNT += 1
-
-    depth = np.where(depth_l > 0, depth_l, np.nan).astype(np.float32)
-    rig_dict = {"fx": cam.fx, "fy": cam.fy, "cx": cam.cx, "cy": cam.cy, "width": cam.width,
-                "height": cam.height, "baseline": rig.stereo.baseline,
-                "left_pose": rig.left_pose.tolist(), "right_pose": rig.right_pose.tolist()}
-    derived = with_derived({"depth": depth}, rig_dict)
-    range_m, disparity = derived["range"], derived["disparity"]
-    instance = (seg[..., 0].astype(np.int16) + 256 * seg[..., 1].astype(np.int16))
-    instance[~np.isfinite(depth)] = 0
-    valid = _visible_in_right(depth, disparity, depth_r)
-    edges_occ = _boundaries(instance, depth)
-    edges_alb = np.zeros(depth.shape, bool)
-    if albedo_labels is not None:
-        on_plane = instance == _TERRAIN_ID
-        edges_alb = _boundaries(albedo_labels.astype(np.int16), np.ones_like(depth)) & on_plane
-        edges_alb &= ~edges_occ
-    right_range = np.where(depth_r > 0, depth_r, np.nan) * cam.ray_norm()
-    arrays = {
-        "left": _noisy(_grey(left_rgb), range_m, spec, "noise-left"),
-        "right": _noisy(_grey(right_rgb), right_range, spec, "noise-right"),
-        "left_rgb": left_rgb, "right_rgb": right_rgb, "depth": depth, "range": range_m,
-        "disparity": disparity, "valid": valid, "instance": instance,
-        "edges_occluding": edges_occ, "edges_albedo": edges_alb,
-    }
-    records = [p.record(rig, instance) for p in placed]
-    if clutter:
-        records.append({"id": CLUTTER_ID, "kind": "clutter", "count": len(clutter),
-                         "ranges_m": [round(c.spec.range_m, 3) for c in clutter],
-                         "pixels": int(np.count_nonzero(instance == CLUTTER_ID))})
-    return Frame(arrays, spec.to_dict(), rig_dict, records)
-
-
-def _visible_in_right(depth: NDArray, disparity: NDArray, depth_r: NDArray) -> NDArray:
-    """Left pixels whose scene point the right camera sees (not occluded, in its image)."""
-    h, w = depth.shape
-    hit = np.isfinite(depth)
-    u_r = np.arange(w)[None, :] - np.where(hit, disparity, 0)
-    inside = hit & (u_r >= 0) & (u_r <= w - 1)
-    col = np.clip(np.rint(u_r), 0, w - 1).astype(np.intp)
-    z_r = depth_r[np.arange(h)[:, None], col]
-    return inside & (z_r > 0) & (np.abs(z_r - depth) <= 0.01 * depth + 0.02)
+    with _timed(timings, "ground truth"):
+        arrays = _ground_truth(spec, rig, views)
+        records = _records(rig, placed, clutter, arrays["instance"])
+    return Frame(arrays, spec.to_dict(), _rig_record(rig), records)

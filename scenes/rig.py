@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,6 +34,70 @@ class VehicleRig:
     @property
     def camera(self) -> PinholeCamera:
         return self.stereo.camera
+
+    @property
+    def height(self) -> float:
+        """Height of the left camera centre above the datum ``z = 0``, metres."""
+        return float(self.left_pose[2, 3])
+
+    def ground_point(self, range_m: float, bearing_deg: float, *, height: float = 0.0,
+                     relief: Callable[[float, float], float] | None = None,
+                     iterations: int = 4) -> NDArray[np.float64] | None:
+        """The world point ``height`` metres above the ground, ``range_m`` from the left
+        camera centre, on the bearing ``bearing_deg``.
+
+        Parameters
+        ----------
+        range_m : float
+            Distance from the left camera centre to the point, metres.
+        bearing_deg : float
+            Direction in the ground plane, about the point below the left camera: 0 is
+            straight ahead (+y), positive to the right (+x).
+        height : float, optional
+            Height of the point above the ground (for example an object's axis).
+        relief : callable, optional
+            Ground height ``relief(x, y)`` in metres; the plane ``z = 0`` when omitted.
+        iterations : int, optional
+            Fixed-point rounds over the relief (the ground height under the point depends
+            on where the point lands); a gentle relief converges in a few.
+
+        Returns
+        -------
+        (3,) ndarray or None
+            The point ``(x, y, z)``; None when ``range_m`` does not exceed the drop from
+            the camera to the point (no point at that range lies on the ground).
+
+        Notes
+        -----
+        With ``h`` the camera height and ``g`` the ground height under the point, the
+        horizontal distance is ``d = sqrt(range_m**2 - (h - g - height)**2)`` and the
+        point is ``(d sin b, d cos b, g + height)`` from the camera's foot.
+        """
+        b = math.radians(bearing_deg)
+        foot_x, foot_y = self.left_pose[0, 3], self.left_pose[1, 3]
+        cam_h = self.height
+        ground = 0.0
+        for _ in range(iterations if relief is not None else 1):
+            horizontal2 = range_m**2 - (cam_h - ground - height) ** 2
+            if horizontal2 <= 0:
+                return None
+            d = math.sqrt(horizontal2)
+            x, y = foot_x + d * math.sin(b), foot_y + d * math.cos(b)
+            if relief is not None:
+                ground = float(relief(x, y))
+        return np.array([x, y, ground + height])
+
+    def in_view(self, points: NDArray, *, margin: float = 0.0,
+                right: bool = False) -> NDArray[np.bool_]:
+        """Whether world points ``(N, 3)`` project inside the image, ``margin`` pixels
+        clear of its border: ``margin <= u < width - margin`` and the same for v.
+        Points behind the camera are out of view. Returns ``(N,)`` bool."""
+        uv = self.project(points, right)
+        cam = self.camera
+        with np.errstate(invalid="ignore"):
+            return (np.isfinite(uv).all(axis=1)
+                    & (uv[:, 0] >= margin) & (uv[:, 0] < cam.width - margin)
+                    & (uv[:, 1] >= margin) & (uv[:, 1] < cam.height - margin))
 
     def world_to_camera(self, points: NDArray, right: bool = False) -> NDArray[np.float64]:
         """World points ``(N, 3)`` in the (left or right) OpenCV camera frame."""
