@@ -531,7 +531,7 @@ def _instance(segmentation: NDArray[np.uint8] | None, depth: NDArray) -> NDArray
 
 def _grey(rgb: NDArray[np.uint8]) -> NDArray[np.float32]:
     """Linear luminance in [0, 1] of the renderer's gamma-encoded output."""
-    return (_LINEAR_LUT[rgb] @ LUMA_WEIGHTS).astype(np.float32)
+    return (np.take(_LINEAR_LUT, rgb) @ LUMA_WEIGHTS).astype(np.float32)
 
 
 def _noisy(image: NDArray[np.float32], range_m: NDArray, spec: SceneSpec,
