@@ -107,6 +107,21 @@ ROCK_RANGE_M = (3.0, 30.0)
 ROCK_BEARING_FRACTION = 0.9
 #: Pixels a rock's ground point must keep from the image border.
 ROCK_BORDER_PX = 2.0
+#: Draws of range and bearing per rock before it is left out (only a very narrow rig
+#: needs more than a few).
+ROCK_PLACEMENT_TRIES = 20
+#: Share of the clutter that is elongated (length over width 3, against 1.3).
+ELONGATED_ROCK_FRACTION = 0.25
+ROCK_ELONGATION = {"rock": 1.3, "elongated_rock": 3.0}
+#: Rock height as a fraction of its length: flat-lying stones, none taller than long.
+ROCK_HEIGHT_RATIO = (0.4, 0.8)
+#: Roughness of rock (dull: no highlight, unlike the painted ordnance at 0.75).
+ROCK_ROUGHNESS = 0.95
+#: Wavelengths of the gravel's albedo variation, metres: longer than the 8 m texture tile,
+#: so the tile's period does not show as a pattern over the field.
+ALBEDO_WAVELENGTHS_M = (15.0, 60.0)
+#: The dot-label texture is 0 or 255; its filtered value is split in half at dot edges.
+LABEL_THRESHOLD = 127
 
 _renderer = None
 _renderer_size: tuple[int, int] | None = None
@@ -251,8 +266,7 @@ class _Placed:
         if o.kind == "stick":
             mesh = stick_mesh(o.length, o.diameter)
         else:
-            mesh = rock_mesh(rng, o.length, o.diameter,
-                             elongation=3.0 if o.kind == "elongated_rock" else 1.3)
+            mesh = rock_mesh(rng, o.length, o.diameter, elongation=ROCK_ELONGATION[o.kind])
             mesh.apply_translation((0, 0, -0.5 * o.diameter))  # centre, like the others
         return np.asarray(mesh.vertices), np.asarray(mesh.faces), None
 
@@ -265,8 +279,9 @@ class _Placed:
         elif kind == "stick":
             srgb, rough = np.array([0.45, 0.34, 0.22]) * rng.uniform(0.8, 1.2), 0.9
         else:
-            srgb, rough = rng.normal(0.5, 0.08) * np.array([1.0, 0.95, 0.86]), 0.95
-        return tuple(np.clip(srgb, 0, 1) ** 2.2), rough
+            srgb = rng.normal(0.5, 0.08) * np.array([1.0, 0.95, 0.86])
+            rough = ROCK_ROUGHNESS
+        return tuple(np.clip(srgb, 0, 1) ** DISPLAY_GAMMA), rough
 
     def world_vertices(self) -> NDArray[np.float64]:
         """The vertices moved to the object's pose, as trimesh moves them."""
@@ -311,8 +326,8 @@ def _scatter_rocks(spec: SceneSpec, rig: VehicleRig) -> list[ObjectSpec]:
     log_size = (np.log(ROCK_SIZE_M[0]), np.log(ROCK_SIZE_M[1]))
     for _ in range(spec.rocks):
         size = float(np.exp(rng.uniform(*log_size)))
-        kind = "elongated_rock" if rng.random() < 0.25 else "rock"
-        for _attempt in range(20):
+        kind = "elongated_rock" if rng.random() < ELONGATED_ROCK_FRACTION else "rock"
+        for _attempt in range(ROCK_PLACEMENT_TRIES):
             r = float(rng.uniform(*ROCK_RANGE_M))
             b = float(rng.uniform(-ROCK_BEARING_FRACTION, ROCK_BEARING_FRACTION) * half_fov)
             ground = rig.ground_point(r, b)
@@ -320,7 +335,7 @@ def _scatter_rocks(spec: SceneSpec, rig: VehicleRig) -> list[ObjectSpec]:
                 break
         else:
             continue  # no place in view for this rock (a very narrow rig): leave it out
-        rocks.append(ObjectSpec(kind, size, size * float(rng.uniform(0.4, 0.8)), r, b,
+        rocks.append(ObjectSpec(kind, size, size * float(rng.uniform(*ROCK_HEIGHT_RATIO)), r, b,
                                 float(rng.uniform(0, 180))))
     return rocks
 
@@ -360,6 +375,7 @@ def _build_stage(spec: SceneSpec, rig: VehicleRig, relief: Heightfield,
         seg_map[_add_clutter(pyrender, scene, clutter)] = _id_colour(CLUTTER_ID)
     _add_lights(pyrender, scene, spec)
     cam = rig.camera
+    # pyrender's pixel centres sit at i + 0.5, OpenCV's (ours) at i.
     camera = pyrender.IntrinsicsCamera(cam.fx, cam.fy, cam.cx + 0.5, cam.cy + 0.5,
                                        znear=ZNEAR_M, zfar=ZFAR_M)
     return _Stage(scene, scene.add(camera, pose=rig.gl_pose()), seg_map, label)
@@ -379,7 +395,7 @@ def _add_terrain(pyrender, scene, spec: SceneSpec, relief: Heightfield):
                         uv_angle=float(uv_rng.uniform(0, 2 * np.pi)),
                         uv_offset=uv_rng.uniform(0, 1, 2),
                         albedo_field=Heightfield(substream(spec.seed, "albedo"), 1.0,
-                                                 wavelengths=(15.0, 60.0))
+                                                 wavelengths=ALBEDO_WAVELENGTHS_M)
                         if gravel else None)
     vertices, faces = np.asarray(mesh.vertices), np.asarray(mesh.faces)
     normals, uv = vertex_normals(vertices, faces), mesh.visual.uv
@@ -402,13 +418,13 @@ def _add_clutter(pyrender, scene, clutter: list[_Placed]):
     faces = np.concatenate([p.faces + o for p, o in zip(clutter, offsets, strict=True)])
     # The colour as an 8-bit sRGB vertex colour and back to linear, as a textured
     # trimesh would store it.
-    rgba8 = [np.array([*(np.array(p.colour) ** (1 / 2.2) * 255), 255]).astype(np.uint8)
+    rgba8 = [np.array([*(np.array(p.colour) ** (1 / DISPLAY_GAMMA) * 255), 255]).astype(np.uint8)
              for p in clutter]
     colours = np.concatenate([np.repeat(c[None], len(v), 0)
                               for c, v in zip(rgba8, vertices, strict=True)])
     vertices = np.concatenate(vertices)
     node = scene.add(pyrender.Mesh([_primitive(
-        pyrender, vertices, faces, _material(pyrender, roughness=0.95),
+        pyrender, vertices, faces, _material(pyrender, roughness=ROCK_ROUGHNESS),
         gain=_linear_colours(colours))]))
     return node
 
@@ -416,7 +432,7 @@ def _add_clutter(pyrender, scene, clutter: list[_Placed]):
 def _linear_colours(rgba8: NDArray[np.uint8]) -> NDArray[np.float32]:
     """sRGB 8-bit vertex colours ``(N, 4)`` as linear RGBA multipliers."""
     rgba = rgba8.astype(np.float32) / 255.0
-    rgba[:, :3] **= 2.2
+    rgba[:, :3] **= DISPLAY_GAMMA
     return rgba
 
 
@@ -470,7 +486,7 @@ def _render_views(stage: _Stage, rig: VehicleRig, timings: dict | None = None) -
         stage.label_node.mesh.is_visible = True
         with _timed(timings, "pass: left dot labels"):
             label_rgb, _ = r.render(scene, pyrender.RenderFlags.FLAT)
-        dot_labels = label_rgb[..., 0] > 127
+        dot_labels = label_rgb[..., 0] > LABEL_THRESHOLD
     return _Views(left_rgb, left_depth, right_rgb, right_depth, segmentation, dot_labels)
 
 
