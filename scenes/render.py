@@ -148,9 +148,12 @@ def _compile_shaders_once(renderer) -> None:
     pyrender 0.1.45 keys its program cache by ``OpenGL.contextdata.getContext()``, which
     on OSMesa is a new ctypes pointer object, hashed by identity, on every call: every
     draw compiled and linked a new program and kept it (nine per frame, 5-10 ms of each
-    pass). A renderer owns one context, so the key without it is exact.
+    pass). A renderer owns one context, so the key without it is exact. Another pyrender
+    version without that cache is left alone (tests/scenes/test_render_steps.py notices).
     """
-    cache = renderer._renderer._program_cache
+    cache = getattr(getattr(renderer, "_renderer", None), "_program_cache", None)
+    if cache is None:
+        return
     compile_program = cache.get_program
     programs = {}
 

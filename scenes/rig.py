@@ -73,6 +73,12 @@ class VehicleRig:
         horizontal distance is ``d = sqrt(range_m**2 - (h - g - height)**2)`` and the
         point is ``(d sin b, d cos b, g + height)`` from the camera's foot.
         """
+        # Checked here rather than with rangescale._validate: scenes takes only the
+        # camera model from rangescale.
+        if not (math.isfinite(range_m) and range_m > 0):
+            raise ValueError(f"`range_m` must be a positive distance, got {range_m!r}")
+        if int(iterations) != iterations or iterations < 1:
+            raise ValueError(f"`iterations` must be a positive integer, got {iterations!r}")
         b = math.radians(bearing_deg)
         foot_x, foot_y = self.left_pose[0, 3], self.left_pose[1, 3]
         cam_h = self.height

@@ -193,6 +193,16 @@ def test_ground_point_below_the_camera_is_none():
     assert foot is not None and math.hypot(*(foot[:2] - RIG.left_pose[:2, 3])) < 1e-2
 
 
+@pytest.mark.parametrize(("kwargs", "match"), [
+    ({"range_m": -1.0}, "range_m"), ({"range_m": float("nan")}, "range_m"),
+    ({"range_m": 5.0, "iterations": 0}, "iterations"),
+    ({"range_m": 5.0, "iterations": 1.5}, "iterations"),
+])
+def test_ground_point_bad_input(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        RIG.ground_point(bearing_deg=0.0, relief=lambda x, y: 0.0, **kwargs)
+
+
 def test_in_view_is_the_image_rectangle_less_the_margin():
     cam = RIG.camera
     # Points 10 m in front of the left camera at chosen pixels.
