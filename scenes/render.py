@@ -117,6 +117,13 @@ ROCK_ELONGATION = {"rock": 1.3, "elongated_rock": 3.0}
 ROCK_HEIGHT_RATIO = (0.4, 0.8)
 #: Roughness of rock (dull: no highlight, unlike the painted ordnance at 0.75).
 ROCK_ROUGHNESS = 0.95
+#: Depth of the clutter node below the terrain's (the world origin), metres. pyrender
+#: draws nodes far to near, sorted by their pose's distance from the camera; at the same
+#: distance their order came from a set and varied between processes, and so did the
+#: few pixels where rock and ground tie in the 24-bit depth buffer. This offset makes the
+#: clutter the farther node, drawn first and winning those ties, in every process; it is
+#: far below float32 resolution, so it moves no vertex.
+CLUTTER_SORT_OFFSET_M = 2.0**-40
 #: Wavelengths of the gravel's albedo variation, metres: longer than the 8 m texture tile,
 #: so the tile's period does not show as a pattern over the field.
 ALBEDO_WAVELENGTHS_M = (15.0, 60.0)
@@ -426,10 +433,11 @@ def _add_clutter(pyrender, scene, clutter: list[_Placed]):
     colours = np.concatenate([np.repeat(c[None], len(v), 0)
                               for c, v in zip(rgba8, vertices, strict=True)])
     vertices = np.concatenate(vertices)
-    node = scene.add(pyrender.Mesh([_primitive(
+    pose = np.eye(4)
+    pose[2, 3] = -CLUTTER_SORT_OFFSET_M
+    return scene.add(pyrender.Mesh([_primitive(
         pyrender, vertices, faces, _material(pyrender, roughness=ROCK_ROUGHNESS),
-        gain=_linear_colours(colours))]))
-    return node
+        gain=_linear_colours(colours))]), pose=pose)
 
 
 def _linear_colours(rgba8: NDArray[np.uint8]) -> NDArray[np.float32]:

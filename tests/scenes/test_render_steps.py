@@ -121,6 +121,17 @@ def test_instance_ids_match_records_and_hits(small_scene):
     assert {R._id_colour(2), R._id_colour(R.CLUTTER_ID)} <= set(stage.seg_map.values())
 
 
+def test_draw_order_is_fixed_by_distinct_node_distances(small_scene):
+    # pyrender draws nodes sorted by distance from the camera; equal distances left the
+    # order (and depth-tie pixels) to set iteration, which varies between processes.
+    _, rig, stage, _, _ = small_scene
+    for right in (False, True):
+        eye = rig.gl_pose(right)[:3, 3]
+        keys = [float(np.linalg.norm(stage.scene.get_pose(n)[:3, 3] - eye))
+                for n in stage.scene.mesh_nodes]
+        assert len(set(keys)) == len(keys) == 3  # terrain, bomb, clutter
+
+
 def test_shader_programs_are_compiled_once():
     specs = family_specs("table1", 3, seed=9)
     R.render(specs[0])
