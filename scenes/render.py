@@ -5,9 +5,10 @@
 1. :func:`_place_objects`: world poses of the spec's objects and of the scattered rocks.
 2. :func:`_build_stage`: the pyrender scene: terrain, objects, merged clutter, the sun and
    the sky light, the camera.
-3. :func:`_render_views`: the GL passes: left colour and depth, left segmentation (only
-   when the scene holds more than the terrain), right colour and depth, and for dot
-   planes a flat pass of the dot labels.
+3. :func:`_render_views`: the GL passes: left colour and depth, right colour and depth.
+   The left pass's alpha channel carries the instance ids (each node's material alpha
+   is its index), or on dot planes the dot labels (the texture's alpha); a segmentation
+   pass is drawn only for a dot plane with objects on it.
 4. :func:`_ground_truth`: depth, range, disparity, instance ids, visibility in the right
    view, occluding and albedo edges, and the noisy grey images.
 5. :func:`_records`: one record per object, and one for the clutter.
@@ -127,8 +128,12 @@ CLUTTER_SORT_OFFSET_M = 2.0**-40
 #: Wavelengths of the gravel's albedo variation, metres: longer than the 8 m texture tile,
 #: so the tile's period does not show as a pattern over the field.
 ALBEDO_WAVELENGTHS_M = (15.0, 60.0)
-#: The dot-label texture is 0 or 255; its filtered value is split in half at dot edges.
+#: The dot labels are an alpha of 0 or 255; the filtered value is split in half at dot
+#: edges.
 LABEL_THRESHOLD = 127
+#: Alpha of the clear colour (BACKGROUND_RGBA's 1.0): "nothing hit" in the id channel, so
+#: up to 254 nodes (terrain, objects, clutter) get their own alpha.
+ALPHA_NOTHING = 255
 
 _renderer = None
 _renderer_size: tuple[int, int] | None = None
@@ -185,20 +190,22 @@ def _release_renderer() -> None:
 
 
 @lru_cache(maxsize=8)
-def _texture(kind: str, variant: int, dot_radius: float = 0.0, label: bool = False):
-    """pyrender Texture objects, cached so that the GL upload happens once per process."""
+def _texture(kind: str, variant: int, dot_radius: float = 0.0):
+    """pyrender Texture objects, cached so that the GL upload happens once per process.
+    The dot texture carries the dot labels in its alpha (the shader passes the texture's
+    alpha to the output untouched, and colour does not depend on it)."""
     pyrender = load_pyrender()
     if kind == "gravel":
-        image = gravel_texture(variant)
-    else:
-        albedo, lab = dot_texture(dot_radius, DOT_TILE_M, variant=variant)
-        image = np.repeat(lab[..., None], 3, axis=2) if label else albedo
-    return pyrender.Texture(source=image, source_channels="RGB")
+        return pyrender.Texture(source=gravel_texture(variant), source_channels="RGB")
+    albedo, label = dot_texture(dot_radius, DOT_TILE_M, variant=variant)
+    return pyrender.Texture(source=np.dstack([albedo, label]), source_channels="RGBA")
 
 
-def _material(pyrender, colour=(1.0, 1.0, 1.0), texture=None, roughness=1.0):
+def _material(pyrender, colour=(1.0, 1.0, 1.0), texture=None, roughness=1.0, alpha=1.0):
+    # alphaMode stays OPAQUE: pyrender then neither blends nor reorders by transparency,
+    # and the alpha reaches the framebuffer as it is.
     return pyrender.MetallicRoughnessMaterial(
-        baseColorFactor=(*colour, 1.0), baseColorTexture=texture, metallicFactor=0.0,
+        baseColorFactor=(*colour, alpha), baseColorTexture=texture, metallicFactor=0.0,
         roughnessFactor=roughness, doubleSided=True)
 
 
@@ -352,17 +359,18 @@ def _scatter_rocks(spec: SceneSpec, rig: VehicleRig) -> list[ObjectSpec]:
 
 @dataclass
 class _Stage:
-    """A pyrender scene ready to draw, with the nodes the passes need."""
+    """A pyrender scene ready to draw, with what the passes need."""
 
     scene: object  # pyrender.Scene
     camera: object  # its camera node
     seg_map: dict  # mesh node -> segmentation colour (instance id in red + 256 green)
-    label_node: object | None  # terrain with the dot labels, hidden but for its pass
+    alpha_ids: NDArray[np.int16] | None  # alpha -> instance id; None: alpha = dot labels
 
     @property
-    def terrain_only(self) -> bool:
-        """Whether the terrain is the only thing to segment (then no SEG pass is drawn)."""
-        return len(self.seg_map) == 1
+    def needs_segmentation(self) -> bool:
+        """Whether ids need a SEG pass: alpha holds the dot labels and there is more than
+        the terrain to tell apart."""
+        return self.alpha_ids is None and len(self.seg_map) > 1
 
 
 def _id_colour(index: int) -> tuple[int, int, int]:
@@ -371,32 +379,44 @@ def _id_colour(index: int) -> tuple[int, int, int]:
 
 def _build_stage(spec: SceneSpec, rig: VehicleRig, relief: Heightfield,
                  placed: list[_Placed], clutter: list[_Placed]) -> _Stage:
-    """The scene: terrain, objects, merged clutter, lights, and the left camera."""
+    """The scene: terrain, objects, merged clutter, lights, and the left camera.
+
+    Node k (terrain 1, objects 2, 3, ..., clutter last) gets the material alpha k / 255,
+    so the left colour pass writes its instance in the alpha channel; dot planes use the
+    alpha for their labels instead.
+    """
     pyrender = load_pyrender()
     scene = pyrender.Scene(bg_color=BACKGROUND_RGBA, ambient_light=AMBIENT_RGB)
-    terrain, label = _add_terrain(pyrender, scene, spec, relief)
+    ids = [TERRAIN_ID] + [p.id for p in placed] + ([CLUTTER_ID] if clutter else [])
+    alpha_ids = None
+    if spec.texture != "dots" and len(ids) < ALPHA_NOTHING:
+        alpha_ids = np.zeros(256, np.int16)
+        alpha_ids[1:len(ids) + 1] = ids
+
+    def alpha(k: int) -> float:
+        return 1.0 if alpha_ids is None else k / 255.0
+
+    terrain = _add_terrain(pyrender, scene, spec, relief, alpha(1))
     seg_map = {terrain: _id_colour(TERRAIN_ID)}
-    for p in placed:
+    for k, p in enumerate(placed, start=2):
         primitive = _primitive(pyrender, p.vertices, p.faces,
-                               _material(pyrender, p.colour, roughness=p.roughness),
+                               _material(pyrender, p.colour, roughness=p.roughness,
+                                         alpha=alpha(k)),
                                normals=p.normals)
         seg_map[scene.add(pyrender.Mesh([primitive]), pose=p.pose)] = _id_colour(p.id)
     if clutter:
-        seg_map[_add_clutter(pyrender, scene, clutter)] = _id_colour(CLUTTER_ID)
+        node = _add_clutter(pyrender, scene, clutter, alpha(len(placed) + 2))
+        seg_map[node] = _id_colour(CLUTTER_ID)
     _add_lights(pyrender, scene, spec)
     cam = rig.camera
     # pyrender's pixel centres sit at i + 0.5, OpenCV's (ours) at i.
     camera = pyrender.IntrinsicsCamera(cam.fx, cam.fy, cam.cx + 0.5, cam.cy + 0.5,
                                        znear=ZNEAR_M, zfar=ZFAR_M)
-    return _Stage(scene, scene.add(camera, pose=rig.gl_pose()), seg_map, label)
+    return _Stage(scene, scene.add(camera, pose=rig.gl_pose()), seg_map, alpha_ids)
 
 
-def _add_terrain(pyrender, scene, spec: SceneSpec, relief: Heightfield):
-    """Add the textured ground; for dot planes also its twin carrying the dot labels.
-
-    The twin shares the geometry and stays hidden except in the label pass; keeping it in
-    the scene keeps both textures resident in the GL context from frame to frame.
-    """
+def _add_terrain(pyrender, scene, spec: SceneSpec, relief: Heightfield, alpha: float):
+    """Add the textured ground (gravel, or dots with their labels in the alpha)."""
     uv_rng = substream(spec.seed, "uv")
     variant = int(uv_rng.integers(GRAVEL_VARIANTS))
     gravel = spec.texture == "gravel"
@@ -407,21 +427,13 @@ def _add_terrain(pyrender, scene, spec: SceneSpec, relief: Heightfield):
                         albedo_field=Heightfield(substream(spec.seed, "albedo"), 1.0,
                                                  wavelengths=ALBEDO_WAVELENGTHS_M)
                         if gravel else None)
-    vertices, faces = np.asarray(mesh.vertices), np.asarray(mesh.faces)
-    normals, uv = vertex_normals(vertices, faces), mesh.visual.uv
     texture = _texture("gravel", variant) if gravel else _texture("dots", 0, spec.dot_radius)
-    terrain = scene.add(pyrender.Mesh([_primitive(
-        pyrender, vertices, faces, _material(pyrender, texture=texture), normals=normals,
-        uv=uv, gain=mesh.metadata.get("vertex_gain"))]))
-    if gravel:
-        return terrain, None
-    labels = _material(pyrender, texture=_texture("dots", 0, spec.dot_radius, label=True))
-    twin = pyrender.Mesh([_primitive(pyrender, vertices, faces, labels, normals=normals,
-                                     uv=uv)], is_visible=False)
-    return terrain, scene.add(twin)
+    return scene.add(pyrender.Mesh([_primitive(
+        pyrender, mesh.vertices, mesh.faces, _material(pyrender, texture=texture, alpha=alpha),
+        uv=mesh.visual.uv, gain=mesh.metadata.get("vertex_gain"))]))
 
 
-def _add_clutter(pyrender, scene, clutter: list[_Placed]):
+def _add_clutter(pyrender, scene, clutter: list[_Placed], alpha: float):
     """All clutter rocks as one mesh with per-vertex colours (one draw instead of many)."""
     vertices = [p.world_vertices() for p in clutter]
     offsets = np.cumsum([0] + [len(v) for v in vertices[:-1]])
@@ -436,7 +448,7 @@ def _add_clutter(pyrender, scene, clutter: list[_Placed]):
     pose = np.eye(4)
     pose[2, 3] = -CLUTTER_SORT_OFFSET_M
     return scene.add(pyrender.Mesh([_primitive(
-        pyrender, vertices, faces, _material(pyrender, roughness=ROCK_ROUGHNESS),
+        pyrender, vertices, faces, _material(pyrender, roughness=ROCK_ROUGHNESS, alpha=alpha),
         gain=_linear_colours(colours))]), pose=pose)
 
 
@@ -468,10 +480,10 @@ class _Views:
 
     left_rgb: NDArray[np.uint8]
     left_depth: NDArray[np.float32]
+    left_alpha: NDArray[np.uint8]  # node index (see _build_stage) or dot label
     right_rgb: NDArray[np.uint8]
     right_depth: NDArray[np.float32]
-    segmentation: NDArray[np.uint8] | None  # None: the terrain is all there is
-    dot_labels: NDArray[np.bool_] | None  # inside a dot (dot planes only)
+    segmentation: NDArray[np.uint8] | None  # SEG pass colours, when one was drawn
 
 
 def _render_views(stage: _Stage, rig: VehicleRig, timings: dict | None = None) -> _Views:
@@ -480,25 +492,34 @@ def _render_views(stage: _Stage, rig: VehicleRig, timings: dict | None = None) -
     scene, cam = stage.scene, stage.camera
     r = _get_renderer(rig.camera.width, rig.camera.height)
     with _timed(timings, "pass: left colour+depth"):
-        left_rgb, left_depth = r.render(scene)
+        left_rgba, left_depth = r.render(scene, pyrender.RenderFlags.RGBA)
+        left_rgb, left_alpha = _split_alpha(r, left_rgba)
     segmentation = None
-    if not stage.terrain_only:
+    if stage.needs_segmentation:
         with _timed(timings, "pass: left segmentation"):
             segmentation, _ = r.render(scene, pyrender.RenderFlags.SEG, stage.seg_map)
     scene.set_pose(cam, rig.gl_pose(right=True))
     with _timed(timings, "pass: right colour+depth"):
         right_rgb, right_depth = r.render(scene)
-    dot_labels = None
-    if stage.label_node is not None:
-        scene.set_pose(cam, rig.gl_pose())
-        shown = [n for n in scene.mesh_nodes if n.mesh.is_visible]
-        for node in shown:
-            node.mesh.is_visible = False
-        stage.label_node.mesh.is_visible = True
-        with _timed(timings, "pass: left dot labels"):
-            label_rgb, _ = r.render(scene, pyrender.RenderFlags.FLAT)
-        dot_labels = label_rgb[..., 0] > LABEL_THRESHOLD
-    return _Views(left_rgb, left_depth, right_rgb, right_depth, segmentation, dot_labels)
+    return _Views(left_rgb, left_depth, left_alpha, right_rgb, right_depth, segmentation)
+
+
+def _split_alpha(renderer, colour: NDArray[np.uint8]) -> tuple[NDArray, NDArray]:
+    """RGB and alpha of the pass just drawn. pyrender returns RGBA when it renders into
+    its own framebuffer (EGL); on OSMesa it reads RGB only, so the alpha is read here."""
+    if colour.shape[-1] == 4:
+        return colour[..., :3], colour[..., 3]
+    from OpenGL import GL  # loaded by load_pyrender, on the platform chosen there
+
+    h, w = colour.shape[:2]
+    renderer._platform.make_current()
+    try:
+        GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, 0)
+        GL.glReadBuffer(GL.GL_FRONT)
+        rgba = GL.glReadPixels(0, 0, w, h, GL.GL_RGBA, GL.GL_UNSIGNED_BYTE)
+    finally:
+        renderer._platform.make_uncurrent()
+    return colour, np.flip(np.frombuffer(rgba, np.uint8).reshape(h, w, 4)[..., 3], 0)
 
 
 @contextmanager
@@ -516,16 +537,23 @@ def _rig_record(rig: VehicleRig) -> dict:
             "left_pose": rig.left_pose.tolist(), "right_pose": rig.right_pose.tolist()}
 
 
-def _ground_truth(spec: SceneSpec, rig: VehicleRig, views: _Views) -> dict[str, NDArray]:
-    """Every array of the frame (see :data:`scenes.frame.ARRAYS`) from the passes."""
+def _ground_truth(spec: SceneSpec, rig: VehicleRig, views: _Views,
+                  stage_alpha_ids: NDArray[np.int16] | None) -> dict[str, NDArray]:
+    """Every array of the frame (see :data:`scenes.frame.ARRAYS`) from the passes;
+    ``stage_alpha_ids`` as in :class:`_Stage`."""
     depth = np.where(views.left_depth > 0, views.left_depth, np.nan).astype(np.float32)
     derived = with_derived({"depth": depth}, _rig_record(rig))
     range_m, disparity = derived["range"], derived["disparity"]
-    instance = _instance(views.segmentation, depth)
+    hit = np.isfinite(depth)
+    if stage_alpha_ids is not None:
+        instance = np.where(hit, stage_alpha_ids[views.left_alpha], 0).astype(np.int16)
+    else:
+        instance = _instance(views.segmentation, depth)
     edges_occ = _boundaries(instance, depth)
     edges_alb = np.zeros(depth.shape, bool)
-    if views.dot_labels is not None:
-        edges_alb = _label_boundaries(views.dot_labels) & (instance == TERRAIN_ID) & ~edges_occ
+    if stage_alpha_ids is None:  # a dot plane: the alpha holds the labels
+        edges_alb = _label_boundaries(views.left_alpha > LABEL_THRESHOLD,
+                                      within=instance == TERRAIN_ID) & ~edges_occ
     right_range = (np.where(views.right_depth > 0, views.right_depth, np.nan)
                    * _ray_norm(rig.camera))
     return {
@@ -580,12 +608,17 @@ def _noisy(image: NDArray[np.float32], range_m: NDArray, spec: SceneSpec,
     return np.clip(out, 0.0, 1.0, out=out)
 
 
-def _label_boundaries(labels: NDArray) -> NDArray[np.bool_]:
+def _label_boundaries(labels: NDArray, *, within: NDArray | None = None) -> NDArray[np.bool_]:
     """Pixels whose right or lower 4-neighbour has another label (the upper or left pixel
-    of each changing pair)."""
+    of each changing pair); with ``within``, only pairs of which both pixels are in it."""
+    change_v = labels[:-1] != labels[1:]
+    change_h = labels[:, :-1] != labels[:, 1:]
+    if within is not None:
+        change_v &= within[:-1] & within[1:]
+        change_h &= within[:, :-1] & within[:, 1:]
     out = np.zeros(labels.shape, bool)
-    out[:-1] |= labels[:-1] != labels[1:]
-    out[:, :-1] |= labels[:, :-1] != labels[:, 1:]
+    out[:-1] |= change_v
+    out[:, :-1] |= change_h
     return out
 
 
@@ -663,6 +696,6 @@ def render(spec: SceneSpec, *, timings: dict[str, float] | None = None) -> Frame
     views = _render_views(stage, rig, timings)
     RENDER_COUNT += 1
     with _timed(timings, "ground truth"):
-        arrays = _ground_truth(spec, rig, views)
+        arrays = _ground_truth(spec, rig, views, stage.alpha_ids)
         records = _records(rig, placed, clutter, arrays["instance"])
     return Frame(arrays, spec.to_dict(), _rig_record(rig), records)

@@ -35,7 +35,7 @@ def _steps(spec):
     placed, clutter = R._place_objects(spec, rig, relief)
     stage = R._build_stage(spec, rig, relief, placed, clutter)
     views = R._render_views(stage, rig)
-    return rig, stage, views, R._ground_truth(spec, rig, views)
+    return rig, stage, views, R._ground_truth(spec, rig, views, stage.alpha_ids)
 
 
 @pytest.fixture(scope="module")
@@ -96,19 +96,32 @@ def test_visibility_of_two_fronto_parallel_planes_is_analytic():
     np.testing.assert_array_equal(valid, expect)
 
 
-def test_instances_without_a_segmentation_pass_equal_the_pass():
-    spec = family_specs("dotplane", 1, seed=3)[0]
-    rig, stage, views, arrays = _steps(spec)
-    assert stage.terrain_only and views.segmentation is None
+@pytest.mark.parametrize("which", ["small", "table1"])
+def test_instance_ids_from_alpha_equal_the_segmentation_pass(which, small_scene):
+    spec = small_scene[0] if which == "small" else family_specs("table1", 1, seed=3)[0]
+    rig, stage, _, arrays = _steps(spec)
+    assert stage.alpha_ids is not None and not stage.needs_segmentation
     pyrender = R.load_pyrender()
     renderer = R._get_renderer(rig.camera.width, rig.camera.height)
     stage.scene.set_pose(stage.camera, rig.gl_pose())
-    stage.label_node.mesh.is_visible = False
-    for node in stage.seg_map:
-        node.mesh.is_visible = True
     seg, _ = renderer.render(stage.scene, pyrender.RenderFlags.SEG, stage.seg_map)
-    np.testing.assert_array_equal(arrays["instance"], R._instance(seg, arrays["depth"]))
-    assert (arrays["instance"] == R.TERRAIN_ID).mean() > 0.99
+    expect = R._instance(seg, arrays["depth"])
+    assert len(np.unique(expect)) >= 3  # terrain, the object(s) and clutter
+    # pyrender culls back faces in SEG passes only; where that shows another surface
+    # the alpha (drawn with the colour and depth) is the one that agrees with them.
+    assert np.count_nonzero(arrays["instance"] != expect) <= 5
+
+
+def test_dot_planes_need_no_segmentation_pass():
+    spec = family_specs("dotplane", 1, seed=3)[0]
+    _, stage, views, arrays = _steps(spec)
+    assert stage.alpha_ids is None and not stage.needs_segmentation
+    assert views.segmentation is None
+    hit = np.isfinite(arrays["depth"])
+    np.testing.assert_array_equal(arrays["instance"], np.where(hit, R.TERRAIN_ID, 0))
+    # The labels ride in the alpha: dark dots (albedo 45 of 255) have alpha 255.
+    dark = views.left_rgb[..., 0] < 60
+    assert (views.left_alpha[dark] > R.LABEL_THRESHOLD).mean() > 0.95
 
 
 def test_instance_ids_match_records_and_hits(small_scene):
@@ -155,6 +168,12 @@ def test_label_boundaries_are_the_upper_left_side_of_each_change(rng):
     out = R._label_boundaries(labels)
     expect = R._boundaries(labels.astype(np.int16), np.ones(labels.shape))
     np.testing.assert_array_equal(out, expect)
+    within = rng.random((30, 40)) < 0.7
+    inside = R._label_boundaries(labels, within=within)
+    assert not (inside & ~within).any() and not (inside & ~out).any()
+    # A pixel keeps its mark only when the neighbour it differs from is inside too.
+    v, u = np.argwhere(out & within & ~inside)[0]
+    assert (v + 1 < 30 and not within[v + 1, u]) or (u + 1 < 40 and not within[v, u + 1])
     one = np.zeros((5, 5), bool)
     one[2, 2] = True
     assert np.argwhere(R._label_boundaries(one)).tolist() == [[1, 2], [2, 1], [2, 2]]
@@ -231,6 +250,5 @@ def test_timings_name_every_step_and_pass():
     timings = {}
     R.render(family_specs("table1", 1, seed=2)[0], timings=timings)
     assert set(timings) == {"place objects", "build scene", "pass: left colour+depth",
-                            "pass: left segmentation", "pass: right colour+depth",
-                            "ground truth"}
+                            "pass: right colour+depth", "ground truth"}
     assert all(t > 0 for t in timings.values())
