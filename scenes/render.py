@@ -364,12 +364,14 @@ class _Stage:
     scene: object  # pyrender.Scene
     camera: object  # its camera node
     seg_map: dict  # mesh node -> segmentation colour (instance id in red + 256 green)
-    alpha_ids: NDArray[np.int16] | None  # alpha -> instance id; None: alpha = dot labels
+    #: alpha -> instance id; None when the alpha holds dot labels (or there are more
+    #: nodes than alpha values)
+    alpha_ids: NDArray[np.int16] | None
 
     @property
     def needs_segmentation(self) -> bool:
-        """Whether ids need a SEG pass: alpha holds the dot labels and there is more than
-        the terrain to tell apart."""
+        """Whether ids need a SEG pass: the alpha holds no ids and there is more than the
+        terrain to tell apart."""
         return self.alpha_ids is None and len(self.seg_map) > 1
 
 
@@ -551,7 +553,7 @@ def _ground_truth(spec: SceneSpec, rig: VehicleRig, views: _Views,
         instance = _instance(views.segmentation, depth)
     edges_occ = _boundaries(instance, depth)
     edges_alb = np.zeros(depth.shape, bool)
-    if stage_alpha_ids is None:  # a dot plane: the alpha holds the labels
+    if spec.texture == "dots":  # the alpha holds the dot labels
         edges_alb = _label_boundaries(views.left_alpha > LABEL_THRESHOLD,
                                       within=instance == TERRAIN_ID) & ~edges_occ
     right_range = (np.where(views.right_depth > 0, views.right_depth, np.nan)
