@@ -95,11 +95,19 @@ def save_frame(frame: Frame, path: str | os.PathLike, *, key: str | None = None)
 DERIVED = ("range", "disparity")
 
 
+#: Arrays stored without compression: sensor noise makes them nearly incompressible
+#: (measured: 13 % smaller for 40 ms each, a quarter of a frame's render time).
+STORED_UNCOMPRESSED = ("left", "right")
+
+
 def _savez(fh, arrays: dict[str, NDArray]) -> None:
     # np.savez_compressed at zlib's fastest level: a third of the time of the default
     # level for about 10% more bytes.
     with zipfile.ZipFile(fh, "w", zipfile.ZIP_DEFLATED, compresslevel=1) as zf:
         for name, array in arrays.items():
+            # A member takes the archive's current compression when it is opened.
+            zf.compression = (zipfile.ZIP_STORED if name in STORED_UNCOMPRESSED
+                              else zipfile.ZIP_DEFLATED)
             with zf.open(f"{name}.npy", "w", force_zip64=True) as member:
                 np.lib.format.write_array(member, np.ascontiguousarray(array),
                                           allow_pickle=False)
