@@ -47,26 +47,88 @@ def dtype_max(image: ArrayLike) -> float:
     return float(np.iinfo(dt).max) if dt.kind in "ui" else 1.0
 
 
+#: Smallest Gaussian scale accepted, in pixels. A sampled Gaussian of standard deviation
+#: ``s`` puts ``exp(-1 / (2 s**2))`` of its centre weight on each neighbour: 0.39% (one
+#: grey level of an 8-bit image) at 0.3 px, and a derivative kernel below it is a
+#: difference of two taps that underflow (at 0.02 px they are exactly zero, and the
+#: normalised kernel is NaN). Below 0.3 px a Gaussian is a delta to the data's precision.
+SIGMA_MIN = 0.3
+#: Largest scale of a :class:`rangescale.ScaleBank` (and of any scale not tied to an
+#: image), in pixels: its kernel has ``2 * 4 * 1024 + 1`` taps, more than any camera
+#: image is wide. For an image the bound is tighter, see :func:`sigma_bound`.
+SIGMA_MAX = 1024.0
+
+
+def sigma_bound(shape: tuple[int, ...]) -> float:
+    """Largest constant ``sigma`` accepted for an image of ``shape``: ``max(H, W)``, and at
+    most :data:`SIGMA_MAX`.
+
+    A kernel cut at ``4 sigma`` is then at most four times the image's size; a wider
+    Gaussian only smears the border extension over the whole image (and a ``sigma`` of
+    ``1e9`` would ask for a kernel of 8e9 taps).
+    """
+    return float(min(max(shape), SIGMA_MAX))
+
+
+def check_sigma(value, name: str = "sigma", shape: tuple[int, ...] | None = None) -> float:
+    """Return a scalar scale as a float in ``[SIGMA_MIN, sigma_bound(shape)]``, or raise.
+
+    ``TypeError`` when it is not a real number, ``ValueError`` when it is NaN, infinite or
+    out of bounds; messages name the argument and the value.
+    """
+    if isinstance(value, np.ndarray) and value.ndim == 0:
+        value = value[()]
+    s = positive(value, name)
+    hi = SIGMA_MAX if shape is None else sigma_bound(shape)
+    if not SIGMA_MIN <= s <= hi:
+        where = "" if shape is None else f" for an image of shape {tuple(shape)}"
+        raise ValueError(f"`{name}` must be between {SIGMA_MIN} and {hi:g} pixels{where}, "
+                         f"got {value!r}")
+    return s
+
+
 def as_sigma(sigma: float | ArrayLike, shape: tuple[int, int],
              name: str = "sigma") -> float | NDArray[np.float32]:
-    """Return a positive float, or a positive finite float32 array of ``shape``."""
+    """Return a scale for an image of ``shape``: a float, or a float32 (H, W) map.
+
+    A scalar must lie in ``[SIGMA_MIN, sigma_bound(shape)]`` (see :func:`check_sigma`).
+    A :class:`rangescale.ScaleMap` stands for its ``sigma``. A map must have the image's
+    shape, a real dtype, and be finite and positive everywhere; its bounds are those of
+    the bank it is clamped to, so it is not bounded here.
+    """
+    from rangescale.scale import ScaleMap  # scale imports this module
+
+    if isinstance(sigma, ScaleMap):
+        sigma = sigma.sigma
     if np.ndim(sigma) == 0:
-        try:
-            s = float(sigma)
-        except (TypeError, ValueError):
-            raise TypeError(f"`{name}` must be a number or an array, got {sigma!r}") from None
-        if not np.isfinite(s) or s <= 0:
-            raise ValueError(f"`{name}` must be positive and finite, got {s!r}")
-        return s
-    a = np.asarray(sigma, dtype=np.float32)
-    if a.shape != shape:
+        if not isinstance(sigma, np.ndarray | np.generic | int | float):
+            raise TypeError(f"`{name}` must be a number or an array, got {sigma!r} "
+                            f"({type(sigma).__name__})")
+        return check_sigma(sigma, name, shape)
+    a = np.asarray(sigma)
+    if a.dtype.kind not in "uif":
+        raise TypeError(f"`{name}` must be a real-valued array, got dtype {a.dtype}")
+    if a.shape != tuple(shape):
         raise ValueError(f"`{name}` must be a float or have the image's shape {shape}, "
                          f"got shape {a.shape}")
+    a = np.ascontiguousarray(a, dtype=np.float32)
     if not np.isfinite(a).all():
         raise ValueError(f"`{name}` contains NaN or infinite values")
     if (a <= 0).any():
         raise ValueError(f"`{name}` must be positive everywhere, got minimum {a.min()!r}")
-    return np.ascontiguousarray(a)
+    return a
+
+
+def as_bank(bank, name: str = "bank"):
+    """``bank`` if it is a :class:`rangescale.ScaleBank`, ``ScaleBank()`` for ``None``."""
+    from rangescale.scale import ScaleBank  # scale imports this module
+
+    if bank is None:
+        return ScaleBank()
+    if not isinstance(bank, ScaleBank):
+        raise TypeError(f"`{name}` must be a ScaleBank or None, got {bank!r} "
+                        f"({type(bank).__name__})")
+    return bank
 
 
 def as_mask(mask: ArrayLike | None, shape: tuple[int, int],

@@ -8,8 +8,16 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from rangescale._validate import as_image, as_mask, as_sigma, border_code, dtype_max
-from rangescale.scale import ScaleBank, bank_responses
+from rangescale._validate import (
+    as_bank,
+    as_image,
+    as_mask,
+    as_sigma,
+    border_code,
+    dtype_max,
+    positive,
+)
+from rangescale.scale import ScaleBank, ScaleMap, _row_blocks, bank_responses, workspace
 
 #: Default adaptive rule (MATLAB's ``edge(I, 'canny')``): the high threshold is this
 #: quantile of the normalised gradient magnitude, the low one ``LOW_RATIO`` times it.
@@ -53,67 +61,192 @@ def nonmax_suppression(gx: NDArray[np.float32], gy: NDArray[np.float32],
                        mask: NDArray[np.bool_] | None = None) -> NDArray[np.bool_]:
     """Pixels whose magnitude is a maximum along the gradient direction.
 
+    Parameters
+    ----------
+    gx, gy : (H, W) ndarrays of float32
+        Derivatives along columns and rows; only their direction is used.
+    magnitude : (H, W) ndarray of float32
+        The values compared (for Canny ``hypot(gx, gy)``; any strength map will do).
+    mask : (H, W) ndarray of bool, optional
+        Pixels outside it are never kept.
+
+    Returns
+    -------
+    keep : (H, W) ndarray of bool
+
+    Notes
+    -----
     The magnitude one pixel step forwards and backwards along the unit gradient is
-    bilinearly interpolated (``cv2.remap``) and the pixel kept when it is ``>=`` the
-    forward and ``>`` the backward value (the asymmetry keeps one pixel of a plateau
-    pair). The one-pixel image border is never an edge, as in scikit-image.
+    bilinearly interpolated (``cv2.remap``, whose weights are quantised to 1/32 px) and
+    the pixel kept when it is ``>=`` the forward and ``>`` the backward value (the
+    asymmetry keeps one pixel of a plateau pair). The one-pixel image border is never an
+    edge, as in scikit-image. Buffers are reused, so the work is the two remaps and a
+    handful of passes over the map.
+
+    Examples
+    --------
+    >>> m = np.zeros((5, 7), np.float32); m[:, 2:5] = [1, 2, 1]
+    >>> keep = nonmax_suppression(np.ones_like(m), np.zeros_like(m), m)
+    >>> np.flatnonzero(keep.any(axis=0)).tolist()
+    [3]
     """
+    gx, gy, magnitude = (np.ascontiguousarray(a, dtype=np.float32)
+                         for a in (gx, gy, magnitude))
+    if not gx.shape == gy.shape == magnitude.shape or magnitude.ndim != 2:
+        raise ValueError(f"`gx`, `gy` and `magnitude` must be 2-D of one shape, got "
+                         f"{gx.shape}, {gy.shape}, {magnitude.shape}")
+    return _suppress(gx, gy, magnitude, mask)
+
+
+def _suppress(gx: NDArray[np.float32], gy: NDArray[np.float32],
+              magnitude: NDArray[np.float32], mask: NDArray[np.bool_] | None,
+              low: float | None = None, high: float | None = None, *,
+              is_hypot: bool = False,
+              ) -> NDArray[np.bool_] | tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """:func:`nonmax_suppression` on checked float32 input. With ``low`` and ``high``
+    (``low <= high``) it returns hysteresis' ``weak`` (kept and above ``low``) and
+    ``strong`` (kept and above ``high``) maps instead, in the same pass. ``is_hypot``
+    says that ``magnitude`` is ``cv2.magnitude(gx, gy)``, which is then not recomputed."""
     h, w = magnitude.shape
-    norm = cv2.magnitude(gx, gy)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        inv = np.where(norm > 0, 1.0 / norm, 0.0).astype(np.float32)
-    ux, uy = gx * inv, gy * inv
+    keep = np.empty((h, w), bool)
+    strong = None if high is None else np.empty((h, w), bool)
+    blocks = _row_blocks((h, w))
+    size = (blocks[0][1] - blocks[0][0]) * w
+    scratch = [np.empty(size, np.float32) for _ in range(6)]
+    flags = np.empty(size, bool)
     cols = np.arange(w, dtype=np.float32)[None, :]
-    rows = np.arange(h, dtype=np.float32)[:, None]
-    fwd = cv2.remap(magnitude, cols + ux, rows + uy, cv2.INTER_LINEAR,
-                    borderMode=cv2.BORDER_REPLICATE)
-    bwd = cv2.remap(magnitude, cols - ux, rows - uy, cv2.INTER_LINEAR,
-                    borderMode=cv2.BORDER_REPLICATE)
-    keep = (magnitude > 0) & (magnitude >= fwd) & (magnitude > bwd)
-    keep[0, :] = keep[-1, :] = keep[:, 0] = keep[:, -1] = False
+    for r0, r1 in blocks:
+        # In row blocks with reused buffers: full-size temporaries would cost more in
+        # page faults than the arithmetic. remap reads the whole magnitude map.
+        shape = (r1 - r0, w)
+        norm, inv, map_x, map_y, fwd, bwd = (a[:shape[0] * w].reshape(shape) for a in scratch)
+        fl = flags[:shape[0] * w].reshape(shape)
+        bx, by, bm = gx[r0:r1], gy[r0:r1], magnitude[r0:r1]
+        if is_hypot:
+            np.copyto(norm, bm)
+        else:
+            cv2.magnitude(bx, by, norm)
+        inv.fill(0)
+        np.greater(norm, 0, out=fl)
+        np.divide(np.float32(1), norm, out=inv, where=fl)
+        ux = np.multiply(bx, inv, out=norm)
+        uy = np.multiply(by, inv, out=inv)
+        rows = np.arange(r0, r1, dtype=np.float32)[:, None]
+        np.add(cols, ux, out=map_x)
+        np.add(rows, uy, out=map_y)
+        cv2.remap(magnitude, map_x, map_y, cv2.INTER_LINEAR, dst=fwd,
+                  borderMode=cv2.BORDER_REPLICATE)
+        np.subtract(cols, ux, out=map_x)
+        np.subtract(rows, uy, out=map_y)
+        cv2.remap(magnitude, map_x, map_y, cv2.INTER_LINEAR, dst=bwd,
+                  borderMode=cv2.BORDER_REPLICATE)
+        kb = keep[r0:r1]
+        np.greater_equal(bm, fwd, out=kb)
+        kb &= np.greater(bm, bwd, out=fl)
+        kb &= np.greater(bm, 0 if low is None else low, out=fl)
+        if strong is not None:
+            np.greater(bm, high, out=strong[r0:r1])
+            strong[r0:r1] &= kb
+    border = (slice(None), [0, -1]), ([0, -1], slice(None))
+    for b in border:
+        keep[b] = False
+        if strong is not None:
+            strong[b] = False
     if mask is not None:
         keep &= mask
-    return keep
+        if strong is not None:
+            strong &= mask
+    return keep if strong is None else (keep, strong)
+
+
+def _link(weak: NDArray[np.bool_], strong: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """The 8-connected components of ``weak`` that hold a pixel of ``strong``."""
+    labels = workspace("hysteresis_labels", weak.shape, np.int32)
+    n, labels = cv2.connectedComponents(weak.view(np.uint8), labels, connectivity=8,
+                                        ltype=cv2.CV_32S)
+    if n <= 1:
+        return weak
+    good = np.zeros(n, bool)
+    good[labels[strong]] = True
+    good[0] = False
+    return good[labels]
 
 
 def hysteresis(values: NDArray[np.float32], low: float, high: float) -> NDArray[np.bool_]:
     """Pixels above ``low`` that are 8-connected to a pixel above ``high``.
 
-    The same result as ``skimage.filters.apply_hysteresis_threshold`` (a test checks it),
-    with OpenCV's connected components, which take 2 ms where scipy's labelling and
-    per-label sums take 14 ms on a 750x500 map.
+    OpenCV's ``connectedComponents`` (8-connectivity) labels the pixels above ``low`` and
+    the labels holding a pixel above ``high`` are kept: Canny's linking, as
+    ``skimage.feature.canny`` does it (scikit-image's own
+    ``skimage.filters.apply_hysteresis_threshold`` links 4-connected pixels, and agrees
+    only where the two connectivities do; a test checks both). It takes 2 ms where
+    scipy's labelling and per-label sums take 14 ms on a 750x500 map.
+
+    Examples
+    --------
+    >>> v = np.array([[0.9, 0.5, 0.0, 0.5]], np.float32)
+    >>> hysteresis(v, 0.4, 0.8).tolist()
+    [[True, True, False, False]]
     """
-    weak = (values > low).view(np.uint8)
-    n, labels = cv2.connectedComponents(weak, connectivity=8, ltype=cv2.CV_32S)
-    if n <= 1:
-        return weak.view(bool)
-    good = np.zeros(n, bool)
-    good[labels[values > high]] = True
-    good[0] = False
-    return good[labels]
+    values = np.asarray(values)
+    weak = values > low
+    return _link(weak, values > high)
 
 
-def _check_thresholds(low, high, use_quantiles: bool, high_quantile: float,
-                      low_ratio: float) -> None:
-    for name, value in (("low_threshold", low), ("high_threshold", high)):
-        if value is None:
-            continue
-        if not np.isfinite(value):
-            raise ValueError(f"`{name}` must be finite, got {value!r}")
-        if use_quantiles and not 0.0 <= value <= 1.0:
-            raise ValueError(f"Quantile thresholds must be between 0 and 1, got "
-                             f"{name}={value!r}")
-        if not use_quantiles and value < 0:
-            raise ValueError(f"`{name}` must be non-negative, got {value!r}")
+def _quantile(values: NDArray[np.float32], q: float) -> float:
+    """``float(np.quantile(values, q))`` (method "linear"), bit for bit, by one partition.
+
+    ``np.quantile`` copies, checks for NaN and partitions at both neighbouring ranks;
+    the two order statistics are taken here from one ``np.partition`` and a minimum, and
+    ``np.quantile`` of that pair at the fraction ``gamma`` does numpy's own lerp.
+    """
+    n = values.size
+    if n == 0:
+        return 0.0
+    virtual = (n - 1) * q  # numpy's virtual index for "linear"
+    lo = min(int(np.floor(virtual)), n - 1)
+    part = workspace("quantile", (n,), values.dtype)
+    np.copyto(part, values.reshape(-1))
+    part.partition(lo)
+    v_lo = part[lo]
+    v_hi = part[lo + 1:].min() if lo + 1 < n else v_lo
+    return float(np.quantile(np.array([v_lo, v_hi], dtype=values.dtype), virtual - lo))
+
+
+def _threshold(value, name: str, use_quantiles: bool) -> float | None:
+    if value is None:
+        return None
+    v = positive(value, name, allow_zero=True)
+    if use_quantiles and v > 1.0:
+        raise ValueError(f"Quantile thresholds must be between 0 and 1, got {name}={value!r}")
+    return v
+
+
+def _check_thresholds(low, high, use_quantiles, high_quantile, low_ratio,
+                      ) -> tuple[float | None, float | None, bool, float, float]:
+    """Validate the threshold arguments once; return them as plain numbers."""
+    if not isinstance(use_quantiles, bool | np.bool_):
+        raise TypeError(f"`use_quantiles` must be a bool, got {use_quantiles!r} "
+                        f"({type(use_quantiles).__name__})")
+    use_quantiles = bool(use_quantiles)
+    low = _threshold(low, "low_threshold", use_quantiles)
+    high = _threshold(high, "high_threshold", use_quantiles)
     if low is not None and high is not None and low > high:
         raise ValueError(f"low_threshold must not exceed high_threshold, got {low} > {high}")
-    if not 0.0 <= high_quantile <= 1.0:
-        raise ValueError(f"`high_quantile` must be between 0 and 1, got {high_quantile!r}")
-    if not 0.0 < low_ratio <= 1.0:
-        raise ValueError(f"`low_ratio` must be in (0, 1], got {low_ratio!r}")
+    try:
+        high_quantile = positive(high_quantile, "high_quantile", allow_zero=True,
+                                 maximum=1.0)
+    except ValueError:
+        raise ValueError(f"`high_quantile` must be between 0 and 1, got "
+                         f"{high_quantile!r}") from None
+    try:
+        low_ratio = positive(low_ratio, "low_ratio", maximum=1.0)
+    except ValueError:
+        raise ValueError(f"`low_ratio` must be in (0, 1], got {low_ratio!r}") from None
+    return low, high, use_quantiles, high_quantile, low_ratio
 
 
-def detect_edges(image: ArrayLike, sigma: float | ArrayLike = 1.0,
+def detect_edges(image: ArrayLike, sigma: float | ArrayLike | ScaleMap = 1.0,
                  low_threshold: float | None = None, high_threshold: float | None = None,
                  mask: ArrayLike | None = None, use_quantiles: bool = False, *,
                  bank: ScaleBank | None = None, mode: str = "nearest",
@@ -124,41 +257,70 @@ def detect_edges(image: ArrayLike, sigma: float | ArrayLike = 1.0,
     Parameters
     ----------
     image : (H, W) array_like
-        Grey image. Integer images are scaled to [0, 1]; absolute thresholds are given in
-        the input's own units (divided by the dtype's maximum, as scikit-image does).
-    sigma : float or (H, W) array_like
-        Scale of the Gaussian in pixels; a per-pixel map (for example ``K / range``, see
-        :func:`rangescale.scale_from_range`, or :func:`rangescale.lindeberg_scale`) is
-        clamped to ``bank`` and interpolated from it.
+        Grey image, real and finite. Integer images are scaled to [0, 1]; absolute
+        thresholds are given in the input's own units (divided by the dtype's maximum, as
+        scikit-image does).
+    sigma : float, (H, W) array_like or ScaleMap
+        Scale of the Gaussian in pixels. A float must lie in ``[0.3, max(H, W)]``
+        (``rangescale._validate.SIGMA_MIN`` and ``sigma_bound``: below 0.3 px a sampled
+        Gaussian is a delta, and a kernel much wider than the image only smears its
+        border). A per-pixel map (the :class:`~rangescale.ScaleMap` of
+        :func:`~rangescale.scale_from_range`, its ``sigma``, or
+        :func:`~rangescale.lindeberg_scale`) must be finite and positive; it is clamped to
+        ``bank`` and interpolated from it.
     low_threshold, high_threshold : float, optional
         Hysteresis thresholds on the normalised magnitude, or quantiles of it when
-        ``use_quantiles``. When neither is given the adaptive rule applies:
-        ``high = quantile(magnitude, high_quantile)``, ``low = low_ratio * high``. When
-        only ``high_threshold`` is given, ``low = low_ratio * high``; when only
-        ``low_threshold``, ``high`` comes from the quantile rule.
+        ``use_quantiles``. With ``use_quantiles=False`` (the default) and neither given,
+        the adaptive rule applies: ``high = quantile(magnitude, high_quantile)``,
+        ``low = low_ratio * high``; when only ``high_threshold`` is given,
+        ``low = low_ratio * high``; when only ``low_threshold``, ``high`` comes from the
+        quantile rule. With ``use_quantiles=True`` missing ones default to the 0.1 (low)
+        and 0.2 (high) quantiles, as in ``skimage.feature.canny``.
     mask : (H, W) array_like of bool, optional
         Edges are reported only inside the mask; quantiles are taken over it.
-    use_quantiles : bool
+    use_quantiles : bool, default False
         Interpret the thresholds as quantiles of the magnitude in [0, 1].
     bank : ScaleBank, optional
         Discrete scales for a per-pixel ``sigma``; ``ScaleBank()`` (1, 2, 4) by default.
     mode : {"nearest", "reflect", "mirror", "constant"}
         Border handling of the filters.
-    high_quantile, low_ratio : float
+    high_quantile : float in [0, 1], default 0.7
+    low_ratio : float in (0, 1], default 0.4
         Parameters of the adaptive threshold rule.
 
     Returns
     -------
     EdgeResult
 
+    Raises
+    ------
+    TypeError
+        For a non-real image, sigma or threshold (``"0.5"`` is not a threshold), a
+        non-bool ``use_quantiles`` or a ``bank`` that is not a :class:`ScaleBank`.
+    ValueError
+        For wrong shapes, non-finite values, scales or thresholds out of bounds, or
+        ``low_threshold > high_threshold``.
+
+    See Also
+    --------
+    canny : the edge map alone.
+    rangescale.scale_from_range : the per-pixel scale ``K / R``.
+    skimage.feature.canny : the single-scale original this follows.
+
     Notes
     -----
     1. Gaussian-derivative responses at ``sigma`` (interpolated from the bank in
-       ``log_ratio(sigma)`` for a per-pixel scale).
+       ``log_ratio(sigma)`` for a per-pixel scale, see
+       :func:`rangescale.scale.bank_responses`).
     2. Normalisation: ``m = sigma(x, y) * |grad|``, so a step of height ``h`` gives
        ``h / sqrt(2 pi)`` at every scale.
-    3. Non-maximum suppression along the gradient with bilinear interpolation.
-    4. Hysteresis: ``skimage.filters.apply_hysteresis_threshold``.
+    3. Non-maximum suppression along the gradient with bilinear interpolation
+       (:func:`nonmax_suppression`).
+    4. Hysteresis: pixels above ``low`` grouped by OpenCV's 8-connected components
+       (``cv2.connectedComponents``), and the groups holding a pixel above ``high`` kept
+       (:func:`hysteresis`).
+
+    Quantiles are exact (``np.quantile``'s "linear" method, from one partition).
 
     References
     ----------
@@ -166,40 +328,49 @@ def detect_edges(image: ArrayLike, sigma: float | ArrayLike = 1.0,
            IEEE TPAMI 22(9), 2000. :DOI:`10.1109/34.877521`
     .. [2] J. Canny, "A Computational Approach to Edge Detection", IEEE TPAMI 8(6), 1986.
            :DOI:`10.1109/TPAMI.1986.4767851`
+
+    Examples
+    --------
+    >>> img = np.zeros((20, 20)); img[:, 10:] = 1
+    >>> res = detect_edges(img, np.full(img.shape, 2.0))
+    >>> np.flatnonzero(res.edges.any(axis=0)).tolist(), round(float(res.magnitude.max()), 3)
+    ([9], 0.399)
     """
     img = as_image(image)
     sig = as_sigma(sigma, img.shape)
     m = as_mask(mask, img.shape)
-    _check_thresholds(low_threshold, high_threshold, use_quantiles, high_quantile, low_ratio)
+    bank = as_bank(bank)
+    border = border_code(mode)
+    low_threshold, high_threshold, use_quantiles, high_quantile, low_ratio = \
+        _check_thresholds(low_threshold, high_threshold, use_quantiles, high_quantile,
+                          low_ratio)
     if not use_quantiles:
         scale = dtype_max(image)
         low_threshold = None if low_threshold is None else low_threshold / scale
         high_threshold = None if high_threshold is None else high_threshold / scale
 
-    (gx, gy), used = bank_responses(img, sig, ("dx", "dy"), bank or ScaleBank(),
-                                    border_code(mode), normalized=True)
+    (gx, gy), used = bank_responses(img, sig, ("dx", "dy"), bank, border, normalized=True)
     magnitude = cv2.magnitude(gx, gy)
     region = magnitude if m is None else magnitude[m]
 
-    def quantile(q: float) -> float:
-        return float(np.quantile(region, q)) if region.size else 0.0
-
     if use_quantiles:
-        low = quantile(low_threshold if low_threshold is not None else 0.1)
-        high = quantile(high_threshold if high_threshold is not None else 0.2)
+        low = _quantile(region, low_threshold if low_threshold is not None else 0.1)
+        high = _quantile(region, high_threshold if high_threshold is not None else 0.2)
     else:
-        high = high_threshold if high_threshold is not None else quantile(high_quantile)
+        high = (high_threshold if high_threshold is not None
+                else _quantile(region, high_quantile))
         low = low_threshold if low_threshold is not None else low_ratio * high
         if low > high:  # only possible when low was given and high came from the rule
             raise ValueError(f"low_threshold must not exceed high_threshold, got {low} > "
                              f"{high} (the adaptive high threshold)")
-    candidates = nonmax_suppression(gx, gy, magnitude, m)
-    suppressed = np.where(candidates, magnitude, 0.0).astype(np.float32)
-    edges = hysteresis(suppressed, low, high)
+    # Hysteresis on the suppressed magnitude, without building it: a kept pixel is weak
+    # above ``low`` and strong above ``high`` (``low <= high`` here).
+    weak, strong = _suppress(gx, gy, magnitude, m, low, high, is_hypot=True)
+    edges = _link(weak, strong)
     return EdgeResult(edges, magnitude, gx, gy, used, float(low), float(high))
 
 
-def canny(image: ArrayLike, sigma: float | ArrayLike = 1.0,
+def canny(image: ArrayLike, sigma: float | ArrayLike | ScaleMap = 1.0,
           low_threshold: float | None = None, high_threshold: float | None = None,
           mask: ArrayLike | None = None, use_quantiles: bool = False, *,
           bank: ScaleBank | None = None, mode: str = "nearest",
@@ -208,13 +379,20 @@ def canny(image: ArrayLike, sigma: float | ArrayLike = 1.0,
     """Canny edges at a constant or per-pixel scale; the edge map of :func:`detect_edges`.
 
     Parameters and threshold semantics are those of :func:`detect_edges`, which follow
-    ``skimage.feature.canny`` except for the defaults: with no thresholds the adaptive
-    quantile rule applies (high = 0.7 quantile of the normalised magnitude, low = 0.4 x
-    high), and quantiles are taken over the mask rather than the whole image.
+    ``skimage.feature.canny`` except for the defaults: with ``use_quantiles=False`` (the
+    default) and no thresholds, the adaptive quantile rule applies (high = 0.7 quantile of
+    the normalised magnitude, low = 0.4 x high); quantiles are taken over the mask rather
+    than the whole image; and ``sigma`` may be a per-pixel map or a
+    :class:`~rangescale.ScaleMap`. A constant ``sigma`` must lie in ``[0.3, max(H, W)]``.
 
     Returns
     -------
     edges : (H, W) ndarray of bool
+
+    See Also
+    --------
+    detect_edges : the same with magnitudes, gradients and thresholds.
+    skimage.feature.canny
 
     Examples
     --------
@@ -222,6 +400,10 @@ def canny(image: ArrayLike, sigma: float | ArrayLike = 1.0,
     >>> cols = np.flatnonzero(canny(img, 1.0).any(axis=0))
     >>> cols.tolist()
     [9]
+    >>> from rangescale import scale_from_range
+    >>> sm = scale_from_range(np.full(img.shape, 8.0), 16.0)  # sigma = 16 / 8 = 2
+    >>> bool((canny(img, sm) == canny(img, 2.0)).all())
+    True
     """
     return detect_edges(image, sigma, low_threshold, high_threshold, mask, use_quantiles,
                         bank=bank, mode=mode, high_quantile=high_quantile,

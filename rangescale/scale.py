@@ -13,18 +13,29 @@ which is the weighted sum ``F = z(z-1)/2 F[k-1] + (1-z**2) F[k] + z(z+1)/2 F[k+1
 
 from __future__ import annotations
 
+import functools
 import math
+import threading
 from dataclasses import dataclass
-from typing import NamedTuple
 
 import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from rangescale._validate import as_image, as_sigma, border_code
+from rangescale._validate import (
+    SIGMA_MAX,
+    as_bank,
+    as_image,
+    as_sigma,
+    border_code,
+    check_sigma,
+    positive,
+)
 
 #: Gaussian kernels are cut at this many standard deviations (scipy's default).
 TRUNCATE = 4.0
+#: Most levels a bank may have (each level is a full set of filtered images).
+MAX_LEVELS = 32
 
 
 @dataclass(frozen=True)
@@ -34,16 +45,32 @@ class ScaleBank:
     Parameters
     ----------
     sigma0 : float
-        The smallest scale, in pixels.
+        The smallest scale, in pixels, at least ``SIGMA_MIN`` (0.3 px: a sampled Gaussian
+        narrower than that is a delta, see :data:`rangescale._validate.SIGMA_MIN`).
     levels : int
-        Number of scales, at least 3 (the parabola needs three).
+        Number of scales, from 3 (the parabola needs three) to ``MAX_LEVELS`` (32).
     ratio : float
-        Ratio between neighbouring scales, greater than 1. The paper uses 2.
+        Ratio between neighbouring scales, greater than 1. The paper uses 2. The largest
+        scale ``sigma0 * ratio**(levels - 1)`` must not exceed ``SIGMA_MAX`` (1024 px).
+
+    Raises
+    ------
+    TypeError
+        If an argument is not a real number (``levels`` not an integer).
+    ValueError
+        If an argument is out of the bounds above.
+
+    See Also
+    --------
+    scale_from_range : a per-pixel scale map clamped to a bank.
+    bank_responses : the interpolated filtering.
 
     Examples
     --------
     >>> ScaleBank().sigmas
     (1.0, 2.0, 4.0)
+    >>> ScaleBank(0.5, 4).sigma_max
+    4.0
     """
 
     sigma0: float = 1.0
@@ -51,12 +78,23 @@ class ScaleBank:
     ratio: float = 2.0
 
     def __post_init__(self) -> None:
-        if not (np.isfinite(self.sigma0) and self.sigma0 > 0):
-            raise ValueError(f"`sigma0` must be positive, got {self.sigma0!r}")
-        if int(self.levels) != self.levels or self.levels < 3:
-            raise ValueError(f"`levels` must be an integer >= 3, got {self.levels!r}")
-        if not (np.isfinite(self.ratio) and self.ratio > 1):
+        sigma0 = check_sigma(self.sigma0, "sigma0")
+        levels = positive(self.levels, "levels", integer=True)
+        if not 3 <= levels <= MAX_LEVELS:
+            raise ValueError(f"`levels` must be an integer from 3 to {MAX_LEVELS}, got "
+                             f"{self.levels!r}")
+        ratio = positive(self.ratio, "ratio")
+        if not ratio > 1:
             raise ValueError(f"`ratio` must be greater than 1, got {self.ratio!r}")
+        top = sigma0 * ratio ** (levels - 1)
+        if top > SIGMA_MAX:
+            raise ValueError(f"the bank's largest scale sigma0 * ratio**(levels - 1) = {top:g} "
+                             f"exceeds {SIGMA_MAX:g} px (sigma0={self.sigma0!r}, "
+                             f"levels={self.levels!r}, ratio={self.ratio!r})")
+        # Plain Python numbers, so that equal banks compare and hash equal.
+        object.__setattr__(self, "sigma0", sigma0)
+        object.__setattr__(self, "levels", levels)
+        object.__setattr__(self, "ratio", ratio)
 
     @property
     def sigmas(self) -> tuple[float, ...]:
@@ -65,10 +103,12 @@ class ScaleBank:
 
     @property
     def sigma_min(self) -> float:
+        """The smallest scale, ``sigma0``."""
         return self.sigmas[0]
 
     @property
     def sigma_max(self) -> float:
+        """The largest scale, ``sigma0 * ratio**(levels - 1)``."""
         return self.sigmas[-1]
 
     def clamp(self, sigma: ArrayLike) -> tuple[NDArray[np.float32], int, int]:
@@ -79,12 +119,79 @@ class ScaleBank:
         clamped : ndarray of float32
         n_below, n_above : int
             How many values were raised to ``sigma_min`` and lowered to ``sigma_max``.
+
+        Examples
+        --------
+        >>> s, below, above = ScaleBank().clamp([0.5, 2.0, 9.0])
+        >>> s.tolist(), below, above
+        ([1.0, 2.0, 4.0], 1, 1)
         """
-        s = np.asarray(sigma, dtype=np.float32)
+        with np.errstate(over="ignore"):  # values past float32 are clamped anyway
+            s = np.asarray(sigma, dtype=np.float32)
         lo, hi = np.float32(self.sigma_min), np.float32(self.sigma_max)
         n_below = int(np.count_nonzero(s < lo))
         n_above = int(np.count_nonzero(s > hi))
         return np.clip(s, lo, hi), n_below, n_above
+
+    def _log_index(self, clamped: NDArray[np.float32]) -> NDArray[np.float32]:
+        """``log_ratio(clamped / sigma0)``, snapped to the integer within 1e-5 (so that
+        the weights are exactly one-hot at the bank's scales); computed in row blocks."""
+        zf = workspace("log_index", clamped.shape)
+        blocks = _row_blocks(clamped.shape)
+        size = (blocks[0][1] - blocks[0][0]) * clamped.shape[1]
+        snapped, off = np.empty(size, np.float32), np.empty(size, np.float32)
+        near = np.empty(size, bool)
+        sigma0, log_ratio = np.float32(self.sigma0), np.float32(math.log(self.ratio))
+        for r0, r1 in blocks:
+            z = zf[r0:r1]
+            sn, of, nr = (a[:z.size].reshape(z.shape) for a in (snapped, off, near))
+            if self.sigma0 != 1:
+                np.divide(clamped[r0:r1], sigma0, out=z)
+                np.log(z, out=z)
+            else:
+                np.log(clamped[r0:r1], out=z)
+            np.divide(z, log_ratio, out=z)
+            np.rint(z, out=sn)
+            np.subtract(z, sn, out=of)
+            np.abs(of, out=of)
+            np.less(of, 1e-5, out=nr)
+            np.copyto(z, sn, where=nr)
+        return zf
+
+    def _weights_into(self, n: int, zf: NDArray[np.float32], out: NDArray[np.float32],
+                      scratch: tuple[NDArray[np.float32], ...], near: NDArray[np.bool_],
+                      ) -> None:
+        """Level ``n``'s parabola weight for a block ``zf`` of :meth:`_log_index`, into
+        ``out``. Per pixel the middle level is ``k = clip(rint(zf), 1, levels - 2)`` and
+        with ``z = zf - k`` the weights of levels ``k-1, k, k+1`` are
+        ``z (z - 1) / 2, 1 - z**2, z (z + 1) / 2``."""
+        t1, t2, t3 = (a[:out.size].reshape(out.shape) for a in scratch)
+        one, half = np.float32(1), np.float32(0.5)
+        if self.levels == 3:  # k = 1 everywhere
+            z = np.subtract(zf, one, out=t1)
+            if n == 1:
+                np.multiply(z, z, out=out)
+                np.subtract(one, out, out=out)
+            else:
+                np.multiply(half, z, out=t2)
+                np.add(z, one, out=t3) if n == 2 else np.subtract(z, one, out=t3)
+                np.multiply(t2, t3, out=out)
+            return
+        nr = near[:out.size].reshape(out.shape)
+        k = np.clip(np.rint(zf, out=t1), 1, self.levels - 2, out=t1)
+        z = np.subtract(zf, k, out=t2)
+        out.fill(0)
+        for offset in (-1, 0, 1):  # level n is level k + offset where k == n - offset
+            np.equal(k, n - offset, out=nr)
+            if not nr.any():
+                continue
+            if offset == 0:
+                np.multiply(z, z, out=t3)
+                np.subtract(one, t3, out=t3)
+            else:
+                np.multiply(half, z, out=t3)
+                np.multiply(t3, z + one if offset == 1 else z - one, out=t3)
+            np.copyto(out, t3, where=nr)
 
     def level_weights(self, sigma: ArrayLike) -> NDArray[np.float32]:
         """Per-level interpolation weights for a scale map, shape ``(levels, H, W)``.
@@ -92,26 +199,84 @@ class ScaleBank:
         ``sum_n weights[n] * F[n]`` is the parabolic interpolation of responses ``F[n]``
         computed at ``sigmas[n]``. ``sigma`` is clamped to the bank first. At a bank scale
         the weights are exactly one-hot, so the result equals that scale's response.
+
+        Examples
+        --------
+        Halfway between 2 and 4 in ``log2`` (``z = 0.5`` about level 1):
+
+        >>> ScaleBank().level_weights([[2 * np.sqrt(2)]])[:, 0, 0].round(4).tolist()
+        [-0.125, 0.75, 0.375]
         """
         s, _, _ = self.clamp(sigma)
-        zf = np.log(s / np.float32(self.sigma0)) / np.float32(math.log(self.ratio))
-        snapped = np.rint(zf)
-        zf = np.where(np.abs(zf - snapped) < 1e-5, snapped, zf)  # exact at bank scales
-        k = np.clip(snapped, 1, self.levels - 2)
-        z = zf - k
-        lagrange = (0.5 * z * (z - 1), 1 - z * z, 0.5 * z * (z + 1))  # levels k-1, k, k+1
-        weights = np.zeros((self.levels, *s.shape), dtype=np.float32)
-        if self.levels == 3:  # k is 1 everywhere
-            for n in range(3):
-                weights[n] = lagrange[n]
-            return weights
+        s = np.ascontiguousarray(s.reshape(s.shape[0], -1) if s.ndim == 2 else
+                                 s.reshape(1, -1))
+        zf = self._log_index(s)
+        weights = np.empty((self.levels, *s.shape), np.float32)
         for n in range(self.levels):
-            for offset, w in zip((-1, 0, 1), lagrange, strict=True):
-                weights[n] += np.where(k + offset == n, w, np.float32(0))
-        return weights
+            for r0, r1, scratch, near in _block_scratch(s.shape):
+                self._weights_into(n, zf[r0:r1], weights[n, r0:r1], scratch, near)
+        return weights.reshape(self.levels, *np.shape(sigma))
 
-class ScaleMap(NamedTuple):
-    """A per-pixel scale map with its book-keeping.
+
+#: Elements per block of the element-wise passes. A block's temporaries stay in the CPU
+#: cache and below malloc's mmap threshold; a fresh full-size temporary instead costs a
+#: page fault per 4 KiB (0.3 ms for a 750x500 float32 map, three times its arithmetic).
+BLOCK = 1 << 16
+
+
+def _row_blocks(shape: tuple[int, ...]) -> list[tuple[int, int]]:
+    """Row ranges ``(r0, r1)`` of about ``BLOCK`` elements each."""
+    h, w = shape
+    step = max(1, BLOCK // max(w, 1))
+    return [(r, min(h, r + step)) for r in range(0, h, step)]
+
+
+_LOCAL = threading.local()
+#: Largest scratch array kept between calls by :func:`workspace`, in elements (64 MiB of
+#: float32), and how many are kept per thread.
+WORKSPACE_MAX = 1 << 24
+WORKSPACE_SLOTS = 8
+
+
+def workspace(slot: str, shape: tuple[int, ...], dtype=np.float32) -> NDArray:
+    """A scratch array for ``slot``, kept per thread and reused by the next call.
+
+    Contents are undefined. A fresh full-size array costs a page fault per 4 KiB at first
+    touch (0.3 ms for a 750x500 float32 map, more than a pass of arithmetic over it);
+    reusing one across calls of the same size avoids that. A caller must not let the
+    array escape, nor use one slot twice at a time. Arrays above ``WORKSPACE_MAX``
+    elements are not kept.
+    """
+    cache = getattr(_LOCAL, "arrays", None)
+    if cache is None:
+        cache = _LOCAL.arrays = {}
+    dtype = np.dtype(dtype)
+    a = cache.get(slot)
+    if a is None or a.shape != tuple(shape) or a.dtype != dtype:
+        a = np.empty(shape, dtype)
+        if a.size <= WORKSPACE_MAX:
+            if slot not in cache and len(cache) >= WORKSPACE_SLOTS:
+                cache.clear()
+            cache[slot] = a
+    return a
+
+
+def _block_scratch(shape: tuple[int, int]):
+    """``(r0, r1, scratch, near)`` per row block, with three float32 scratch buffers and
+    one bool buffer (flat, block-sized, shared by all blocks)."""
+    blocks = _row_blocks(shape)
+    size = (blocks[0][1] - blocks[0][0]) * shape[1]
+    scratch = tuple(np.empty(size, np.float32) for _ in range(3))
+    near = np.empty(size, bool)
+    return [(r0, r1, scratch, near) for r0, r1 in blocks]
+
+
+@dataclass(frozen=True)
+class ScaleMap:
+    """A per-pixel scale map with its book-keeping, as :func:`scale_from_range` makes it.
+
+    :func:`rangescale.canny`, :func:`rangescale.detect_edges`, :func:`smooth` and
+    :func:`gaussian_gradient` take one as ``sigma`` (they use its ``sigma``).
 
     Attributes
     ----------
@@ -128,19 +293,25 @@ class ScaleMap(NamedTuple):
     n_below: int
     n_above: int
 
+    @property
+    def shape(self) -> tuple[int, int]:
+        """The map's shape ``(H, W)``."""
+        return self.sigma.shape
+
 
 def scale_from_range(range_m: ArrayLike, K: float, *, bank: ScaleBank | None = None) -> ScaleMap:
     """Scale map ``sigma = K / R`` from a range map, clamped to the bank.
 
     Parameters
     ----------
-    range_m : (H, W) array_like
+    range_m : (H, W) array_like of real numbers
         Range along each pixel's ray in metres. NaN, infinite or non-positive values are
         invalid pixels; they receive the bank's largest scale (smooth most where range is
         unknown) and are flagged in ``valid``.
     K : float
-        Scale constant in pixel-metres: a feature of world size ``s`` metres seen by a
-        camera of focal length ``fx`` pixels gives ``K = fx * s``.
+        Scale constant in pixel-metres, positive and finite: a feature of world size ``s``
+        metres seen by a camera of focal length ``fx`` pixels gives ``K = fx * s``. It
+        needs no upper bound: the map is clamped to the bank, whose scales are bounded.
     bank : ScaleBank, optional
         The bank to clamp to; ``ScaleBank()`` (1, 2, 4) by default.
 
@@ -150,25 +321,54 @@ def scale_from_range(range_m: ArrayLike, K: float, *, bank: ScaleBank | None = N
 
     Raises
     ------
+    TypeError
+        If ``K`` is not a real number, ``range_m`` not real-valued, or ``bank`` not a
+        :class:`ScaleBank`.
     ValueError
-        If ``K`` is not positive, ``range_m`` is not 2-D, or no pixel has a valid range.
+        If ``K`` is not positive and finite, ``range_m`` is not 2-D, or no pixel has a
+        valid range.
+
+    See Also
+    --------
+    rangescale.canny : takes the returned map as ``sigma``.
+
+    Examples
+    --------
+    >>> sm = scale_from_range([[2.0, 4.0, 8.0, np.nan]], 8.0)
+    >>> sm.sigma.tolist(), sm.valid.tolist()
+    ([[4.0, 2.0, 1.0, 4.0]], [[True, True, True, False]])
     """
-    bank = bank or ScaleBank()
-    if not (np.isfinite(K) and K > 0):
-        raise ValueError(f"`K` must be positive, got {K!r}")
-    r = np.asarray(range_m, dtype=np.float64)
+    bank = as_bank(bank)
+    K = positive(K, "K")
+    r = np.asarray(range_m)
+    if r.dtype.kind not in "buif":
+        raise TypeError(f"`range_m` must be a real-valued array, got dtype {r.dtype}")
+    r = r.astype(np.float64, copy=False)
     if r.ndim != 2 or r.size == 0:
         raise ValueError(f"`range_m` must be a non-empty 2-D array, got shape {r.shape}")
     valid = np.isfinite(r) & (r > 0)
     if not valid.any():
         raise ValueError("`range_m` has no valid pixel (all NaN, infinite or non-positive)")
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         raw = np.where(valid, K / np.where(valid, r, 1.0), bank.sigma_max)
     sigma, n_below, n_above = bank.clamp(raw)
     return ScaleMap(sigma, valid, n_below, n_above)
 
 
 # --- filtering --------------------------------------------------------------------------
+
+@functools.lru_cache(maxsize=64)
+def _kernels(sigma: float) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+    radius = max(1, int(TRUNCATE * sigma + 0.5))
+    x = np.arange(-radius, radius + 1, dtype=np.float64)
+    g = np.exp(-0.5 * (x / sigma) ** 2)
+    g /= g.sum()
+    dg = x * g
+    dg *= 1.0 / (sigma * math.sqrt(2 * math.pi) * dg[x > 0].sum())
+    g, dg = g.astype(np.float32), dg.astype(np.float32)
+    g.flags.writeable = dg.flags.writeable = False  # shared by every caller
+    return g, dg
+
 
 def gaussian_kernels(sigma: float) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
     """Sampled 1-D Gaussian and Gaussian-derivative kernels, cut at ``TRUNCATE * sigma``.
@@ -181,37 +381,59 @@ def gaussian_kernels(sigma: float) -> tuple[NDArray[np.float32], NDArray[np.floa
     weaker than at ``sigma = 4``. (Its ramp slope is then ``1.10`` at ``sigma = 1``,
     ``1.02`` at 2 and ``1.005`` at 4; :func:`ramp_derivative_kernel` is the unit-slope
     variant, for measurements on smooth signals.)
+
+    ``sigma`` must lie in ``[SIGMA_MIN, SIGMA_MAX]`` (0.3 to 1024 px): below, the
+    derivative kernel's taps underflow and its normalisation divides by zero.
+
+    Examples
+    --------
+    >>> g, dg = gaussian_kernels(1.0)
+    >>> g.size, round(float(g.sum()), 6), round(float(dg[5:].sum() * np.sqrt(2 * np.pi)), 5)
+    (9, 1.0, 1.0)
     """
-    radius = max(1, int(TRUNCATE * sigma + 0.5))
-    x = np.arange(-radius, radius + 1, dtype=np.float64)
-    g = np.exp(-0.5 * (x / sigma) ** 2)
-    g /= g.sum()
-    dg = x * g
-    dg *= 1.0 / (sigma * math.sqrt(2 * math.pi) * dg[x > 0].sum())
-    return g.astype(np.float32), dg.astype(np.float32)
+    g, dg = _kernels(check_sigma(sigma))
+    return g.copy(), dg.copy()
 
 
 def ramp_derivative_kernel(sigma: float) -> NDArray[np.float32]:
     """The derivative kernel of :func:`gaussian_kernels` scaled to unit ramp slope
     (``sum_i i k[i] = 1``), as scipy's is: right for smooth (already blurred) signals."""
-    _, dg = gaussian_kernels(sigma)
+    _, dg = _kernels(check_sigma(sigma))
     x = np.arange(dg.size, dtype=np.float64) - dg.size // 2
     return (dg / np.sum(x * dg)).astype(np.float32)
 
 
+_KINDS = ("smooth", "dx", "dy", "dx_ramp", "dy_ramp")
 
 
 def filter_at(image: NDArray[np.float32], sigma: float, kind: str,
               border: int = cv2.BORDER_REPLICATE) -> NDArray[np.float32]:
     """One Gaussian response at a constant scale: ``"smooth"``, ``"dx"`` (along columns),
     ``"dy"`` (along rows), or ``"dx_ramp"`` / ``"dy_ramp"`` with unit-slope derivative
-    kernels. ``image`` must already be float32."""
-    g, dg = gaussian_kernels(sigma)
+    kernels. ``image`` must already be float32; ``sigma`` within
+    ``[SIGMA_MIN, SIGMA_MAX]``.
+
+    Examples
+    --------
+    >>> step = np.zeros((3, 9), np.float32); step[:, 5:] = 1; step[:, 4] = 0.5
+    >>> r = filter_at(step, 1.0, "dx")[1, 4]
+    >>> bool(np.isclose(r, 1 / np.sqrt(2 * np.pi)))
+    True
+    """
+    if kind not in _KINDS:
+        raise ValueError(f"Unknown `kind` {kind!r}; choose one of {list(_KINDS)}")
+    return _filter_into(image, check_sigma(sigma), kind, border, None)
+
+
+def _filter_into(image: NDArray[np.float32], sigma: float, kind: str, border: int,
+                 dst: NDArray[np.float32] | None) -> NDArray[np.float32]:
+    """:func:`filter_at` without the checks, into ``dst`` when given."""
+    g, dg = _kernels(sigma)
     if kind.endswith("_ramp"):
         dg = ramp_derivative_kernel(sigma)
         kind = kind[:2]
     kx, ky = {"smooth": (g, g), "dx": (dg, g), "dy": (g, dg)}[kind]
-    return cv2.sepFilter2D(image, cv2.CV_32F, kx, ky, borderType=border)
+    return cv2.sepFilter2D(image, cv2.CV_32F, kx, ky, dst=dst, borderType=border)
 
 
 def bank_responses(image: NDArray[np.float32], sigma: float | NDArray[np.float32],
@@ -231,36 +453,79 @@ def bank_responses(image: NDArray[np.float32], sigma: float | NDArray[np.float32
     better (on ``skimage.data.camera`` at ratio 2: 8.2% worst-case error against 10.8%).
 
     Returns the responses, in the order of ``kinds``, and the (clamped) sigma used.
+
+    Notes
+    -----
+    One pass over the scale map gives ``z = log_ratio(sigma / sigma0)`` (snapped to the
+    bank's scales within 1e-5, so their weights are exactly one-hot). Then, level by
+    level, the filters run on the whole image and, in row blocks that stay in the CPU
+    cache, the level's weight is computed from ``z`` and its product added to the running
+    sum. No ``(levels, H, W)`` weight stack and no full-size temporary is made: at 750x500
+    a fresh temporary costs more in page faults than its arithmetic.
     """
     if np.ndim(sigma) == 0:
-        gain = float(sigma) if normalized else 1.0
         out = [filter_at(image, float(sigma), k, border) for k in kinds]
         if normalized:
             for r in out:
-                r *= np.float32(gain)
+                r *= np.float32(sigma)
         return out, float(sigma)
-    weights = bank.level_weights(sigma)
-    out = [np.zeros(image.shape, np.float32) for _ in kinds]
-    for n, s_n in enumerate(bank.sigmas):
-        w = weights[n] * np.float32(s_n) if normalized else weights[n]
-        if not w.any():
-            continue
-        for acc, kind in zip(out, kinds, strict=True):
-            acc += w * filter_at(image, s_n, kind, border)
-    return out, bank.clamp(sigma)[0]
+    shape = image.shape
+    clamped = np.clip(np.asarray(sigma, dtype=np.float32), np.float32(bank.sigma_min),
+                      np.float32(bank.sigma_max))
+    zf = bank._log_index(clamped)
+    # Levels that can carry weight: k - 1 .. k + 1 for every middle level k in use (with
+    # three levels, a map exactly at one bank scale needs that level alone). Computing a
+    # level whose weight is zero everywhere would not change the result, only the time.
+    lo, hi = float(zf.min()), float(zf.max())
+    if lo == hi and lo.is_integer():
+        needed = [int(lo)]
+    else:
+        k_lo = min(max(round(lo), 1), bank.levels - 2)
+        k_hi = min(max(round(hi), 1), bank.levels - 2)
+        needed = list(range(k_lo - 1, k_hi + 2))
+    blocks = _block_scratch(shape)
+    weight = np.empty(blocks[0][2][0].size, np.float32)
+    out: list[NDArray[np.float32]] = []
+    buffers: list[NDArray[np.float32]] = []
+    for n in needed:
+        s_n = bank.sigmas[n]
+        first = not out
+        if first:  # the first level's products are the running sums
+            out = [_filter_into(image, s_n, kind, border, None) for kind in kinds]
+            levels = out
+        else:
+            buffers = buffers or [workspace(f"bank_responses{i}", shape)
+                                  for i in range(len(kinds))]
+            levels = [_filter_into(image, s_n, kind, border, b)
+                      for kind, b in zip(kinds, buffers, strict=True)]
+        for r0, r1, scratch, near in blocks:
+            w = weight[:(r1 - r0) * shape[1]].reshape(r1 - r0, shape[1])
+            bank._weights_into(n, zf[r0:r1], w, scratch, near)
+            if normalized:
+                np.multiply(w, np.float32(s_n), out=w)
+            for acc, f in zip(out, levels, strict=True):
+                fb = f[r0:r1]
+                np.multiply(fb, w, out=fb)
+                if not first:
+                    np.add(acc[r0:r1], fb, out=acc[r0:r1])
+    return out, clamped
 
 
-def smooth(image: ArrayLike, sigma: float | ArrayLike = 1.0, *, bank: ScaleBank | None = None,
-           mode: str = "nearest") -> NDArray[np.float32]:
+def smooth(image: ArrayLike, sigma: float | ArrayLike | ScaleMap = 1.0, *,
+           bank: ScaleBank | None = None, mode: str = "nearest") -> NDArray[np.float32]:
     """Gaussian smoothing at a constant or per-pixel scale.
 
     Parameters
     ----------
     image : (H, W) array_like
-        Grey image; integers are scaled to [0, 1].
-    sigma : float or (H, W) array_like
-        Scale in pixels. A float filters exactly at that scale; an array is clamped to the
-        bank and interpolated from it (paper eq. for ``F(x, y)``).
+        Grey image; integers are scaled to [0, 1]. Must be finite and real.
+    sigma : float, (H, W) array_like or ScaleMap
+        Scale in pixels. A float filters exactly at that scale and must lie in
+        ``[0.3, max(H, W)]`` (below 0.3 px a sampled Gaussian is a delta; a kernel much
+        wider than the image only smears its border, see
+        :func:`rangescale._validate.sigma_bound`). A map (the :class:`ScaleMap` of
+        :func:`scale_from_range`, or any finite positive array of the image's shape) is
+        clamped to the bank and interpolated from it (paper eq. for ``F(x, y)``).
     bank : ScaleBank, optional
         Discrete scales for a per-pixel ``sigma``; ``ScaleBank()`` (1, 2, 4) by default.
     mode : {"nearest", "reflect", "mirror", "constant"}
@@ -270,28 +535,57 @@ def smooth(image: ArrayLike, sigma: float | ArrayLike = 1.0, *, bank: ScaleBank 
     -------
     smoothed : (H, W) ndarray of float32
 
+    Raises
+    ------
+    TypeError
+        For a non-real image or sigma, or a ``bank`` that is not a :class:`ScaleBank`.
+    ValueError
+        For a wrong shape, non-finite values, or a scale out of bounds.
+
+    See Also
+    --------
+    gaussian_gradient : the derivatives at the same scales.
+    scipy.ndimage.gaussian_filter : the same at a constant scale (``mode="nearest"``).
+
     Examples
     --------
     >>> img = np.zeros((9, 9)); img[4, 4] = 1
     >>> bool(np.isclose(smooth(img, 1.0).sum(), 1.0))
     True
+    >>> bool(np.allclose(smooth(img, np.full((9, 9), 2.0)), smooth(img, 2.0)))
+    True
     """
     img = as_image(image)
     sig = as_sigma(sigma, img.shape)
-    (out,), _ = bank_responses(img, sig, ("smooth",), bank or ScaleBank(), border_code(mode))
+    (out,), _ = bank_responses(img, sig, ("smooth",), as_bank(bank), border_code(mode))
     return out
 
 
-class Gradient(NamedTuple):
-    """Gaussian-derivative responses: ``x`` along columns, ``y`` along rows, and the
-    (clamped) scale used."""
+@dataclass(frozen=True)
+class Gradient:
+    """Gaussian-derivative responses, as :func:`gaussian_gradient` returns them.
+
+    Attributes
+    ----------
+    x : (H, W) ndarray of float32
+        Derivative along columns.
+    y : (H, W) ndarray of float32
+        Derivative along rows.
+    sigma : float or (H, W) ndarray of float32
+        The scale used (clamped to the bank for a per-pixel scale).
+    """
 
     x: NDArray[np.float32]
     y: NDArray[np.float32]
     sigma: float | NDArray[np.float32]
 
+    @property
+    def magnitude(self) -> NDArray[np.float32]:
+        """``sqrt(x**2 + y**2)``."""
+        return cv2.magnitude(self.x, self.y)
 
-def gaussian_gradient(image: ArrayLike, sigma: float | ArrayLike = 1.0, *,
+
+def gaussian_gradient(image: ArrayLike, sigma: float | ArrayLike | ScaleMap = 1.0, *,
                       bank: ScaleBank | None = None, normalized: bool = True,
                       mode: str = "nearest") -> Gradient:
     """Gaussian-derivative responses at a constant or per-pixel scale.
@@ -299,8 +593,8 @@ def gaussian_gradient(image: ArrayLike, sigma: float | ArrayLike = 1.0, *,
     Parameters
     ----------
     image : (H, W) array_like
-    sigma : float or (H, W) array_like
-        As in :func:`smooth`.
+    sigma : float, (H, W) array_like or ScaleMap
+        As in :func:`smooth` (a float in ``[0.3, max(H, W)]``, or a map).
     bank : ScaleBank, optional
     normalized : bool
         Multiply by ``sigma(x, y)``. A step edge of height ``h`` then responds with
@@ -314,9 +608,20 @@ def gaussian_gradient(image: ArrayLike, sigma: float | ArrayLike = 1.0, *,
     -------
     Gradient
         ``x`` = dI/dcol and ``y`` = dI/drow, each (H, W) float32, and the sigma used.
+
+    See Also
+    --------
+    smooth, rangescale.detect_edges
+
+    Examples
+    --------
+    >>> img = np.zeros((16, 16)); img[:, 8:] = 1
+    >>> g = gaussian_gradient(img, 2.0)
+    >>> int(np.argmax(g.x[8])), bool(np.allclose(g.y, 0))
+    (7, True)
     """
     img = as_image(image)
     sig = as_sigma(sigma, img.shape)
-    (gx, gy), used = bank_responses(img, sig, ("dx", "dy"), bank or ScaleBank(),
-                                    border_code(mode), normalized=normalized)
+    (gx, gy), used = bank_responses(img, sig, ("dx", "dy"), as_bank(bank),
+                                    border_code(mode), normalized=bool(normalized))
     return Gradient(gx, gy, used)

@@ -135,7 +135,7 @@ def test_filter_kernels_are_normalised():
     (np.zeros((4, 4)), -1.0, ValueError, "positive"),
     (np.zeros((4, 4)), np.ones((3, 4)), ValueError, "shape"),
     (np.zeros((4, 4), np.int64), 1.0, TypeError, "64-bit"),
-    (np.zeros((4, 4), complex), 1.0, TypeError, "dtype"),
+    (np.zeros((4, 4), complex), 1.0, TypeError, "complex"),
     (np.zeros((4, 4)), "big", TypeError, "sigma"),
 ])
 def test_bad_input(image, sigma, err, match):
