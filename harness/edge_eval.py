@@ -22,8 +22,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage as ndi
 from scipy.optimize import linear_sum_assignment
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
+from scipy.sparse import coo_matrix, csr_array
+from scipy.sparse.csgraph import connected_components, maximum_bipartite_matching
 from skimage.morphology import thin
 
 
@@ -41,12 +41,7 @@ def match_edges(pred: ArrayLike, gt: ArrayLike, max_dist: float,
 
     Returns the matched pixels of ``pred`` and of ``gt`` as boolean maps.
     """
-    p = np.asarray(pred, dtype=bool)
-    g = np.asarray(gt, dtype=bool)
-    if p.shape != g.shape or p.ndim != 2:
-        raise ValueError(f"`pred` and `gt` must be 2-D of one shape, got {p.shape}, {g.shape}")
-    if not (np.isfinite(max_dist) and max_dist >= 0):
-        raise ValueError(f"`max_dist` must be non-negative, got {max_dist!r}")
+    p, g = _check_pair(pred, gt, max_dist)
     mp, mg = np.zeros_like(p), np.zeros_like(g)
     pr, pc = np.nonzero(p)
     gr, gc = np.nonzero(g)
@@ -109,6 +104,67 @@ def match_edges(pred: ArrayLike, gt: ArrayLike, max_dist: float,
     return mp, mg
 
 
+def match_count(pred: ArrayLike, gt: ArrayLike, max_dist: float) -> int:
+    """The number of pairs in a maximum one-to-one matching of edge pixels within
+    ``max_dist`` pixels: the size of :func:`match_edges`' matching, found faster.
+
+    :func:`match_edges` maximises the number of matches first and only then minimises
+    their total distance, so its matching has exactly this many pairs; against one
+    annotation that number is all the counts need (``cntR = cntP``). The distances only
+    decide *which* pixels are matched, which matters for the union over several
+    annotations. One Hopcroft-Karp run
+    (``scipy.sparse.csgraph.maximum_bipartite_matching``) on the sparse graph of pairs
+    within the tolerance, instead of an assignment problem per connected component.
+
+    Examples
+    --------
+    >>> gt = np.zeros((5, 12), bool); gt[2, [2, 4]] = True
+    >>> pred = np.zeros_like(gt); pred[2, [3, 5]] = True
+    >>> match_count(pred, gt, 1.5)
+    2
+    """
+    p, g = _check_pair(pred, gt, max_dist)
+    # Hopcroft-Karp's work grows with the rows: the smaller side goes there. The
+    # neighbourhood is symmetric, so either side may look for partners in the other.
+    rows_map, cols_map = (p, g) if np.count_nonzero(p) <= np.count_nonzero(g) else (g, p)
+    h, w = p.shape
+    r = int(np.floor(max_dist))
+    width = w + 2 * r
+    rows_at = np.flatnonzero(rows_map)
+    cols_at = np.flatnonzero(cols_map)
+    if rows_at.size == 0 or cols_at.size == 0:
+        return 0
+
+    def padded(flat: NDArray) -> NDArray:  # flat index in the image padded by r
+        return (flat // w + r) * width + flat % w + r
+
+    col_id = np.full((h + 2 * r) * width, -1, np.int32)  # padded: no bounds checks
+    col_id[padded(cols_at)] = np.arange(cols_at.size, dtype=np.int32)
+    dy, dx, _ = _offsets(max_dist)
+    # (n_rows, n_offsets) partner ids, read row by row: the CSR order.
+    cand = col_id[padded(rows_at)[:, None] + (dy * width + dx)[None, :]]
+    hit = cand >= 0
+    indptr = np.zeros(rows_at.size + 1, np.int32)
+    np.cumsum(np.count_nonzero(hit, axis=1), out=indptr[1:])
+    graph = csr_array((np.ones(int(indptr[-1]), np.int8), cand[hit], indptr),
+                      shape=(rows_at.size, cols_at.size))
+    return int(np.count_nonzero(maximum_bipartite_matching(graph, perm_type="column") >= 0))
+
+
+def _check_pair(pred: ArrayLike, gt: ArrayLike, max_dist: float,
+                ) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    p = np.asarray(pred, dtype=bool)
+    g = np.asarray(gt, dtype=bool)
+    if p.shape != g.shape or p.ndim != 2:
+        raise ValueError(f"`pred` and `gt` must be 2-D of one shape, got {p.shape}, {g.shape}")
+    if isinstance(max_dist, bool) or not isinstance(max_dist, int | float | np.integer
+                                                     | np.floating):
+        raise TypeError(f"`max_dist` must be a real number, got {max_dist!r}")
+    if not (np.isfinite(max_dist) and max_dist >= 0):
+        raise ValueError(f"`max_dist` must be non-negative, got {max_dist!r}")
+    return p, g
+
+
 def _members(label: NDArray, n: int) -> list[NDArray]:
     """Sorted member indices of each label."""
     order = np.argsort(label, kind="stable")
@@ -149,6 +205,10 @@ def edge_counts(pred: ArrayLike, gts: list[ArrayLike] | ArrayLike, max_dist: flo
     """BSDS counts of one binary prediction against one or several annotations."""
     p = np.asarray(pred, dtype=bool)
     gts = [gts] if np.ndim(gts) == 2 else list(gts)
+    if len(gts) == 1:  # one annotation: the matching's size is all that counts
+        g = np.asarray(gts[0], dtype=bool)
+        n = match_count(p, g, max_dist)
+        return Counts(n, int(g.sum()), n, int(p.sum()))
     cntR = sumR = 0
     matched_pred = np.zeros_like(p)
     for g in gts:

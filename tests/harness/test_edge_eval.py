@@ -7,6 +7,7 @@ from harness.edge_eval import (
     benchmark,
     edge_counts,
     image_counts,
+    match_count,
     match_edges,
     pratt_fom,
     precision_recall,
@@ -68,11 +69,53 @@ def test_empty_maps_are_defined_without_warnings():
         assert pratt_fom(z, z) == 1.0 and pratt_fom(z, e) == 0.0
 
 
-@pytest.mark.skipif(not FIXTURE.exists(), reason=f"BSDS fixture not found at {FIXTURE}")
+@pytest.mark.parametrize("max_dist", [0.0, 1.0, 1.5, 2.0, 3.0])
+def test_match_count_is_the_size_of_the_optimal_matching(rng, max_dist):
+    # The Hopcroft-Karp count against the per-component assignment of match_edges, on
+    # sparse random maps (many contested pixels) and on a shifted, thinned circle.
+    for density in (0.02, 0.1, 0.3):
+        pred = rng.random((40, 60)) < density
+        gt = rng.random((40, 60)) < density
+        mp, mg = match_edges(pred, gt, max_dist)
+        assert mp.sum() == mg.sum() == match_count(pred, gt, max_dist)
+        assert match_count(gt, pred, max_dist) == mp.sum()  # symmetric
+    circle = _circle()
+    shifted = np.roll(circle, (1, 2), axis=(0, 1))
+    assert match_count(shifted, circle, max_dist) == match_edges(shifted, circle,
+                                                                 max_dist)[0].sum()
+
+
+def test_one_annotation_counts_equal_the_matching(rng):
+    pred = rng.random((50, 50)) < 0.1
+    gt = rng.random((50, 50)) < 0.1
+    c = edge_counts(pred, gt, 2.0)
+    mp, mg = match_edges(pred, gt, 2.0)
+    assert (c.cntR, c.sumR, c.cntP, c.sumP) == (mg.sum(), gt.sum(), mp.sum(), pred.sum())
+    # Two copies of one annotation: recall counts double, precision's union does not.
+    c2 = edge_counts(pred, [gt, gt], 2.0)
+    assert (c2.cntR, c2.sumR, c2.cntP, c2.sumP) == (2 * c.cntR, 2 * c.sumR, c.cntP, c.sumP)
+
+
+@pytest.mark.parametrize(("kwargs", "err", "match"), [
+    ({"gt": np.zeros((5, 6), bool)}, ValueError, "shape"),
+    ({"max_dist": -1.0}, ValueError, "max_dist"),
+    ({"max_dist": np.nan}, ValueError, "max_dist"),
+    ({"max_dist": "2"}, TypeError, "max_dist"),
+])
+def test_bad_input(kwargs, err, match):
+    args = {"pred": np.zeros((5, 5), bool), "gt": np.zeros((5, 5), bool), "max_dist": 2.0}
+    args |= kwargs
+    for fn in (match_edges, match_count):
+        with pytest.raises(err, match=match):
+            fn(**args)
+
+
 def test_reproduces_the_official_bsds_numbers():
+    # Fails, not skips, without the fixture: it is the only external check of the matcher.
     import cv2
     import scipy.io
 
+    assert FIXTURE.is_dir(), f"BSDS fixture not found at {FIXTURE}"
     counts = []
     for name in ("2018", "3063", "5096", "6046", "8068"):
         m = scipy.io.loadmat(FIXTURE / "groundTruth" / f"{name}.mat")
@@ -81,5 +124,6 @@ def test_reproduces_the_official_bsds_numbers():
         pb = cv2.imread(str(FIXTURE / "png" / f"{name}.png"), cv2.IMREAD_GRAYSCALE) / 255.0
         counts.append(image_counts(pb, gts, n_thresholds=5))
     got = benchmark(counts, 5)
+    # The MATLAB matcher breaks ties at random (noise of about 1e-4); ours is within 9e-5.
     for key, ref in (("ods", 0.704628), ("ois", 0.708698), ("ap", 0.307627)):
-        assert abs(got[key] - ref) <= 1e-3, (key, got[key], ref)
+        assert abs(got[key] - ref) <= 1e-4, (key, got[key], ref)
