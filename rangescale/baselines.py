@@ -8,7 +8,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage as ndi
 from skimage import filters
 
-from rangescale._validate import as_image, check_choice
+from rangescale._validate import as_image, check_choice, check_sigma, positive, sigma_bound
 from rangescale.edges import nonmax_suppression
 from rangescale.scale import filter_at
 
@@ -29,20 +29,45 @@ def marr_hildreth(image: ArrayLike, sigma: float = 2.0, *,
 
     A pixel is an edge when the LoG changes sign to its right or lower neighbour and the
     jump across the crossing exceeds ``threshold`` (default: 0.75 quantile of the absolute
-    jumps of all crossings; the jump is normalised by ``sigma**2``).
+    jumps of all crossings; the jump is normalised by ``sigma**2``). ``sigma`` must lie in
+    ``[0.3, max(H, W)]``, as for :func:`rangescale.canny`.
+
+    Examples
+    --------
+    >>> img = np.zeros((20, 20)); img[5:15, 5:15] = 1
+    >>> e = marr_hildreth(img, 1.5)
+    >>> bool(e[4:16, 4:16].any()), bool(e[:3].any())
+    (True, False)
     """
-    if not (np.isfinite(sigma) and sigma > 0):
-        raise ValueError(f"`sigma` must be positive, got {sigma!r}")
-    log = (sigma**2) * ndi.gaussian_laplace(as_image(image).astype(np.float64), sigma)
+    img = as_image(image)
+    sigma = check_sigma(sigma, "sigma", img.shape)
+    if threshold is not None:
+        threshold = positive(threshold, "threshold", allow_zero=True)
+    log = (sigma**2) * ndi.gaussian_laplace(img.astype(np.float64), sigma)
     return zero_crossings(log, threshold)
 
 
 def difference_of_gaussians(image: ArrayLike, sigma: float = 1.0, *,
                             ratio: float = 1.6) -> NDArray[np.float32]:
-    """``G_sigma * I - G_{ratio sigma} * I``, the DoG approximation of the LoG."""
-    if not (np.isfinite(sigma) and sigma > 0) or not ratio > 1:
-        raise ValueError(f"need sigma > 0 and ratio > 1, got sigma={sigma!r}, ratio={ratio!r}")
+    """``G_sigma * I - G_{ratio sigma} * I``, the DoG approximation of the LoG.
+
+    ``sigma`` and ``ratio * sigma`` must lie in ``[0.3, max(H, W)]`` and ``ratio`` must
+    exceed 1.
+
+    Examples
+    --------
+    >>> bool(np.allclose(difference_of_gaussians(np.full((9, 9), 0.5)), 0))
+    True
+    """
     img = as_image(image)
+    sigma = check_sigma(sigma, "sigma", img.shape)
+    ratio = positive(ratio, "ratio")
+    if not ratio > 1:
+        raise ValueError(f"`ratio` must be greater than 1, got {ratio!r}")
+    if ratio * sigma > sigma_bound(img.shape):
+        raise ValueError(f"`ratio * sigma` = {ratio * sigma:g} exceeds the largest scale "
+                         f"{sigma_bound(img.shape):g} for an image of shape {img.shape} "
+                         f"(sigma={sigma!r}, ratio={ratio!r})")
     return filter_at(img, sigma, "smooth") - filter_at(img, ratio * sigma, "smooth")
 
 
@@ -73,8 +98,10 @@ def baseline_edges(image: ArrayLike, operator: str = "sobel", *,
     suppression and thresholded at ``quantile`` of their magnitude over the image; ``"log"``
     and ``"dog"`` keep the zero crossings whose jump exceeds the 0.75 quantile of all
     crossings' jumps."""
-    if not 0.0 <= quantile <= 1.0:
-        raise ValueError(f"`quantile` must be between 0 and 1, got {quantile!r}")
+    try:
+        quantile = positive(quantile, "quantile", allow_zero=True, maximum=1.0)
+    except ValueError:
+        raise ValueError(f"`quantile` must be between 0 and 1, got {quantile!r}") from None
     check_choice(operator, BASELINES, "operator")
     response = baseline_response(image, operator)
     if operator in ("log", "dog"):
@@ -95,7 +122,13 @@ def _crossing_strength(r: NDArray[np.float64]) -> NDArray[np.float64]:
 def zero_crossings(response: ArrayLike, threshold: float | None = None) -> NDArray[np.bool_]:
     """Pixels where a band-pass ``response`` changes sign to the right or downwards, with a
     jump above ``threshold`` (default: the 0.75 quantile of all crossings' jumps)."""
-    strength = _crossing_strength(np.asarray(response, dtype=np.float64))
+    r = np.asarray(response)
+    if r.dtype.kind not in "buif" or r.ndim != 2:
+        raise ValueError(f"`response` must be a real 2-D array, got dtype {r.dtype} and "
+                         f"shape {r.shape}")
+    if threshold is not None:
+        threshold = positive(threshold, "threshold", allow_zero=True)
+    strength = _crossing_strength(r.astype(np.float64))
     crossing = strength > 0
     if not crossing.any():
         return crossing

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from rangescale._validate import as_image, border_code
+from rangescale._validate import as_bank, as_image, border_code, positive
 from rangescale.scale import ScaleBank, filter_at
 
 
@@ -17,10 +17,13 @@ def lindeberg_scale(image: ArrayLike, *, bank: ScaleBank | None = None, gamma: f
     ----------
     image : (H, W) array_like
     bank : ScaleBank, optional
-        The scales searched; ``ScaleBank()`` (1, 2, 4) by default.
-    gamma : float
+        The scales searched; ``ScaleBank()`` (1, 2, 4) by default. Its bounds (0.3 to
+        1024 px) are the bounds of the selected scale.
+    gamma : float in [0, 1]
         Normalisation exponent; 1/2 selects, at a step blurred by ``t0``, the scale
-        ``t = t0`` exactly.
+        ``t = t0`` exactly. Lindeberg's theory uses ``gamma <= 1`` (1 for blobs, 3/4 for
+        ridges, 1/2 for edges); above 1 the normalised strength grows with scale at any
+        structure and the largest scale always wins.
     mode : str
         Border handling, as in :func:`rangescale.smooth`.
 
@@ -29,6 +32,18 @@ def lindeberg_scale(image: ArrayLike, *, bank: ScaleBank | None = None, gamma: f
     sigma : (H, W) ndarray of float32
         Selected scale, inside ``[bank.sigma_min, bank.sigma_max]``; feed it to
         :func:`rangescale.canny` as ``sigma``.
+
+    Raises
+    ------
+    TypeError
+        For a non-real image or ``gamma``, or a ``bank`` that is not a ScaleBank.
+    ValueError
+        For a wrong image shape, non-finite pixels, ``gamma`` outside [0, 1], or an
+        unknown ``mode``.
+
+    See Also
+    --------
+    rangescale.scale_from_range : the range-guided scale this baseline stands in for.
 
     Notes
     -----
@@ -45,10 +60,21 @@ def lindeberg_scale(image: ArrayLike, *, bank: ScaleBank | None = None, gamma: f
     ----------
     .. [1] T. Lindeberg, "Edge Detection and Ridge Detection with Automatic Scale
            Selection", IJCV 30(2), 1998. :DOI:`10.1023/A:1008097225773`
+
+    Examples
+    --------
+    A step blurred by sigma 2 selects sigma 2 (within the parabola's accuracy) on it:
+
+    >>> from scipy import ndimage as ndi
+    >>> img = ndi.gaussian_filter(np.kron(np.ones((32, 1)), np.r_[np.zeros(24), np.ones(24)]), 2)
+    >>> bool(abs(lindeberg_scale(img)[16, 23] - 2.0) < 0.3)
+    True
     """
-    bank = bank or ScaleBank()
-    if not (np.isfinite(gamma) and gamma >= 0):
-        raise ValueError(f"`gamma` must be non-negative, got {gamma!r}")
+    bank = as_bank(bank)
+    try:
+        gamma = positive(gamma, "gamma", allow_zero=True, maximum=1.0)
+    except ValueError:
+        raise ValueError(f"`gamma` must be between 0 and 1, got {gamma!r}") from None
     img = as_image(image)
     border = border_code(mode)
     strength = np.empty((bank.levels, *img.shape), np.float32)
