@@ -155,3 +155,36 @@ def test_bad_input(kwargs, err, match):
     args = {"image": np.zeros((8, 8))} | kwargs
     with pytest.raises(err, match=match):
         canny(**args)
+
+
+def test_quantile_is_numpys_bit_for_bit(rng):
+    from rangescale.edges import _quantile
+
+    for n in (1, 2, 3, 10, 1001, 40000):
+        v = rng.random(n).astype(np.float32) ** 3
+        for q in (0.0, 0.1, 0.4, 0.5, 0.7, 0.95, 1.0):
+            assert _quantile(v, q) == float(np.quantile(v, q)), (n, q)
+
+
+def test_scale_map_is_accepted_as_sigma(camera_image):
+    img = camera_image[::2, ::2]
+    r = np.tile(np.linspace(25.0, 4.0, img.shape[0], dtype=np.float32)[:, None],
+                (1, img.shape[1]))
+    sm = scale_from_range(r, 16.0)
+    a, b = detect_edges(img, sm), detect_edges(img, sm.sigma)
+    np.testing.assert_array_equal(a.edges, b.edges)
+    np.testing.assert_array_equal(a.sigma, sm.sigma)
+
+
+def test_suppression_with_thresholds_equals_suppression_then_thresholds(camera_image):
+    from rangescale.edges import _suppress, nonmax_suppression
+
+    res = detect_edges(camera_image, 2.0)
+    keep = nonmax_suppression(res.gx, res.gy, res.magnitude)
+    weak, strong = _suppress(res.gx, res.gy, res.magnitude, None, res.low_threshold,
+                             res.high_threshold, is_hypot=True)
+    np.testing.assert_array_equal(weak, keep & (res.magnitude > res.low_threshold))
+    np.testing.assert_array_equal(strong, keep & (res.magnitude > res.high_threshold))
+    np.testing.assert_array_equal(res.edges, hysteresis(
+        np.where(keep, res.magnitude, 0).astype(np.float32), res.low_threshold,
+        res.high_threshold))

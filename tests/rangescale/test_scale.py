@@ -143,3 +143,48 @@ def test_bad_input(image, sigma, err, match):
         smooth(image, sigma)
     with pytest.raises(err, match=match):
         gaussian_gradient(image, sigma)
+
+
+def _reference_responses(img, sigma, bank, kind):
+    # The interpolation written out plainly (full arrays, no blocks): sum over levels of
+    # lagrange weight * sigma_n * response, in float32 as the paper's formula reads.
+    s = np.clip(sigma.astype(np.float32), bank.sigma_min, bank.sigma_max)
+    zf = np.log(s / np.float32(bank.sigma0)) / np.float32(np.log(bank.ratio))
+    snapped = np.rint(zf)
+    zf = np.where(np.abs(zf - snapped) < 1e-5, snapped, zf)
+    k = np.clip(snapped, 1, bank.levels - 2)
+    z = zf - k
+    lag = {-1: 0.5 * z * (z - 1), 0: 1 - z * z, 1: 0.5 * z * (z + 1)}
+    out = np.zeros(img.shape, np.float32)
+    for n, s_n in enumerate(bank.sigmas):
+        w = np.zeros(img.shape, np.float32)
+        for off, lw in lag.items():
+            w += np.where(k + off == n, lw, np.float32(0))
+        out += (w * np.float32(s_n)) * filter_at(img, s_n, kind)
+    return out
+
+
+@pytest.mark.parametrize("bank", [ScaleBank(), ScaleBank(0.5, 6, np.sqrt(2))])
+def test_blocked_interpolation_equals_the_plain_formula(camera_image, bank):
+    # Row blocks, reused buffers and the level skipping must not change a single value.
+    img = camera_image[:300, :260]
+    rng = np.random.default_rng(7)
+    sigma = np.exp(rng.uniform(np.log(0.4), np.log(9.0), img.shape)).astype(np.float32)
+    sigma[:40] = 2.0  # exactly at a bank scale for part of the image
+    g = gaussian_gradient(img, sigma, bank=bank)
+    np.testing.assert_array_equal(g.x, _reference_responses(img, sigma, bank, "dx"))
+    np.testing.assert_array_equal(g.y, _reference_responses(img, sigma, bank, "dy"))
+
+
+def test_results_are_frozen_dataclasses():
+    import dataclasses
+
+    sm = scale_from_range(np.full((4, 5), 8.0), 16.0)
+    g = gaussian_gradient(np.zeros((4, 5)), sm)
+    for obj, names in ((sm, ["sigma", "valid", "n_below", "n_above"]),
+                       (g, ["x", "y", "sigma"])):
+        assert dataclasses.is_dataclass(obj) and not isinstance(obj, tuple)
+        assert [f.name for f in dataclasses.fields(obj)] == names
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            obj.sigma = 1.0
+    np.testing.assert_array_equal(g.sigma, sm.sigma)  # a ScaleMap is taken as its sigma
