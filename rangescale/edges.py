@@ -108,12 +108,13 @@ def _suppress(gx: NDArray[np.float32], gy: NDArray[np.float32],
     ``strong`` (kept and above ``high``) maps instead, in the same pass. ``is_hypot``
     says that ``magnitude`` is ``cv2.magnitude(gx, gy)``, which is then not recomputed."""
     h, w = magnitude.shape
-    keep = np.empty((h, w), bool)
-    strong = None if high is None else np.empty((h, w), bool)
+    # The public result is fresh; hysteresis' weak and strong maps are scratch.
+    keep = np.empty((h, w), bool) if high is None else workspace("suppress_weak", (h, w), bool)
+    strong = None if high is None else workspace("suppress_strong", (h, w), bool)
     blocks = _row_blocks((h, w))
     size = (blocks[0][1] - blocks[0][0]) * w
-    scratch = [np.empty(size, np.float32) for _ in range(6)]
-    flags = np.empty(size, bool)
+    scratch = [workspace(f"suppress{k}", (size,)) for k in range(6)]
+    flags = workspace("suppress_flags", (size,), bool)
     cols = np.arange(w, dtype=np.float32)[None, :]
     for r0, r1 in blocks:
         # In row blocks with reused buffers: full-size temporaries would cost more in
@@ -164,12 +165,12 @@ def _link(weak: NDArray[np.bool_], strong: NDArray[np.bool_]) -> NDArray[np.bool
     labels = workspace("hysteresis_labels", weak.shape, np.int32)
     n, labels = cv2.connectedComponents(weak.view(np.uint8), labels, connectivity=8,
                                         ltype=cv2.CV_32S)
-    if n <= 1:
-        return weak
+    if n <= 1:  # no pixel above ``low``
+        return np.zeros(weak.shape, bool)
     good = np.zeros(n, bool)
     good[labels[strong]] = True
     good[0] = False
-    return good[labels]
+    return np.take(good, labels)
 
 
 def hysteresis(values: NDArray[np.float32], low: float, high: float) -> NDArray[np.bool_]:
@@ -197,8 +198,9 @@ def _quantile(values: NDArray[np.float32], q: float) -> float:
     """``float(np.quantile(values, q))`` (method "linear"), bit for bit, by one partition.
 
     ``np.quantile`` copies, checks for NaN and partitions at both neighbouring ranks;
-    the two order statistics are taken here from one ``np.partition`` and a minimum, and
-    ``np.quantile`` of that pair at the fraction ``gamma`` does numpy's own lerp.
+    the two order statistics are taken here from one partition and a minimum, and
+    interpolated as numpy's ``_lerp`` does (in the values' dtype, from the upper end
+    when the fraction is at least 1/2). A test holds the equality.
     """
     n = values.size
     if n == 0:
@@ -210,7 +212,9 @@ def _quantile(values: NDArray[np.float32], q: float) -> float:
     part.partition(lo)
     v_lo = part[lo]
     v_hi = part[lo + 1:].min() if lo + 1 < n else v_lo
-    return float(np.quantile(np.array([v_lo, v_hi], dtype=values.dtype), virtual - lo))
+    t = virtual - lo
+    diff = v_hi - v_lo
+    return float(v_hi - diff * (1 - t) if t >= 0.5 else v_lo + diff * t)
 
 
 def _threshold(value, name: str, use_quantiles: bool) -> float | None:
