@@ -233,9 +233,9 @@ def _row_blocks(shape: tuple[int, ...]) -> list[tuple[int, int]]:
 
 _LOCAL = threading.local()
 #: Largest scratch array kept between calls by :func:`workspace`, in elements (64 MiB of
-#: float32), and how many are kept per thread.
+#: float32), and the most bytes kept per thread (past it the cache starts afresh).
 WORKSPACE_MAX = 1 << 24
-WORKSPACE_SLOTS = 8
+WORKSPACE_BYTES = 1 << 28
 
 
 def workspace(slot: str, shape: tuple[int, ...], dtype=np.float32) -> NDArray:
@@ -245,7 +245,8 @@ def workspace(slot: str, shape: tuple[int, ...], dtype=np.float32) -> NDArray:
     touch (0.3 ms for a 750x500 float32 map, more than a pass of arithmetic over it);
     reusing one across calls of the same size avoids that. A caller must not let the
     array escape, nor use one slot twice at a time. Arrays above ``WORKSPACE_MAX``
-    elements are not kept.
+    elements are not kept, and a thread keeps at most ``WORKSPACE_BYTES`` (about 10 MB
+    for edges on 750x500 images).
     """
     cache = getattr(_LOCAL, "arrays", None)
     if cache is None:
@@ -255,7 +256,8 @@ def workspace(slot: str, shape: tuple[int, ...], dtype=np.float32) -> NDArray:
     if a is None or a.shape != tuple(shape) or a.dtype != dtype:
         a = np.empty(shape, dtype)
         if a.size <= WORKSPACE_MAX:
-            if slot not in cache and len(cache) >= WORKSPACE_SLOTS:
+            cache.pop(slot, None)
+            if sum(b.nbytes for b in cache.values()) + a.nbytes > WORKSPACE_BYTES:
                 cache.clear()
             cache[slot] = a
     return a
