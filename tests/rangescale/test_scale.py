@@ -188,3 +188,14 @@ def test_results_are_frozen_dataclasses():
         with pytest.raises(dataclasses.FrozenInstanceError):
             obj.sigma = 1.0
     np.testing.assert_array_equal(g.sigma, sm.sigma)  # a ScaleMap is taken as its sigma
+
+
+@pytest.mark.parametrize(("range_m", "K", "err", "match"), [
+    (np.ones((4, 4), complex), 8.0, TypeError, "range_m"),
+    (np.ones((4, 4, 2)), 8.0, ValueError, "range_m"),
+    (np.ones((4, 4)), "40", TypeError, "`K`"),
+    (np.ones((4, 4)), np.inf, ValueError, "`K`"),
+])
+def test_scale_from_range_bad_input(range_m, K, err, match):
+    with pytest.raises(err, match=match):
+        scale_from_range(range_m, K)
