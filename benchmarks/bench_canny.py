@@ -72,7 +72,7 @@ def main() -> None:
     interp = t["responses"] - t["filters"]
     for name, key in (("level weights (log index + parabola)", "weights"),
                       ("6 filters (sepFilter2D, float32)", "filters"),
-                      ("weights + interpolation", None),
+                      ("interpolation incl. weights (responses - filters)", None),
                       ("gradient magnitude", "magnitude"),
                       ("quantile threshold (one partition)", "quantile"),
                       ("non-maximum suppression + thresholds", "nms"),
