@@ -14,6 +14,7 @@ converted with ``skimage.util.img_as_float32`` and filtered in float32. Points a
 (x, y) = (column, row) throughout.
 """
 
+from rangescale._validate import SIGMA_MAX, SIGMA_MIN
 from rangescale.baselines import (
     baseline_edges,
     difference_of_gaussians,
@@ -57,6 +58,8 @@ from rangescale.stereo import Disparity, StereoMetrics, stereo_match, stereo_met
 
 __all__ = [
     "FILL_METHODS",
+    "SIGMA_MAX",
+    "SIGMA_MIN",
     "SMALL_BOMB_SIZE",
     "Candidates",
     "Chains",

@@ -96,9 +96,8 @@ def as_sigma(sigma: float | ArrayLike, shape: tuple[int, int],
     shape, a real dtype, and be finite and positive everywhere; its bounds are those of
     the bank it is clamped to, so it is not bounded here.
     """
-    from rangescale.scale import ScaleMap  # scale imports this module
-
-    if isinstance(sigma, ScaleMap):
+    # A ScaleMap by its shape, not its class: rangescale.scale imports this module.
+    if hasattr(sigma, "sigma") and hasattr(sigma, "n_below"):
         sigma = sigma.sigma
     if np.ndim(sigma) == 0:
         if not isinstance(sigma, np.ndarray | np.generic | int | float):
@@ -117,18 +116,6 @@ def as_sigma(sigma: float | ArrayLike, shape: tuple[int, int],
     if (a <= 0).any():
         raise ValueError(f"`{name}` must be positive everywhere, got minimum {a.min()!r}")
     return a
-
-
-def as_bank(bank, name: str = "bank"):
-    """``bank`` if it is a :class:`rangescale.ScaleBank`, ``ScaleBank()`` for ``None``."""
-    from rangescale.scale import ScaleBank  # scale imports this module
-
-    if bank is None:
-        return ScaleBank()
-    if not isinstance(bank, ScaleBank):
-        raise TypeError(f"`{name}` must be a ScaleBank or None, got {bank!r} "
-                        f"({type(bank).__name__})")
-    return bank
 
 
 def as_mask(mask: ArrayLike | None, shape: tuple[int, int],

@@ -12,8 +12,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from skimage.feature import peak_local_max
 
-from rangescale._validate import as_image, as_sigma, border_code, positive
-from rangescale.scale import ScaleBank, filter_at
+from rangescale._validate import as_image, as_sigma, border_code, check_sigma, positive
+from rangescale.scale import ScaleBank, as_bank, filter_at
 
 #: Default integration (window) scale as a multiple of the derivative scale.
 WINDOW_RATIO = 1.0
@@ -132,7 +132,7 @@ def foerstner(image: ArrayLike, sigma: float | ArrayLike = 1.0, *,
     sig = as_sigma(sigma, img.shape)
     border = border_code(mode)
     if window_sigma is not None:
-        window_sigma = positive(window_sigma, "window_sigma")
+        window_sigma = check_sigma(window_sigma, "window_sigma")
 
     def window(s: float) -> float:
         return WINDOW_RATIO * s if window_sigma is None else float(window_sigma)
@@ -140,7 +140,7 @@ def foerstner(image: ArrayLike, sigma: float | ArrayLike = 1.0, *,
     if np.ndim(sig) == 0:
         nxx, nxy, nyy = _structure_tensor(img, float(sig), window(float(sig)), border)
     else:
-        bank = bank or ScaleBank()
+        bank = as_bank(bank)
         weights = bank.level_weights(sig)
         nxx, nxy, nyy = (np.zeros(img.shape, np.float32) for _ in range(3))
         for n, s in enumerate(bank.sigmas):

@@ -9,7 +9,6 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from rangescale._validate import (
-    as_bank,
     as_image,
     as_mask,
     as_sigma,
@@ -17,7 +16,7 @@ from rangescale._validate import (
     dtype_max,
     positive,
 )
-from rangescale.scale import ScaleBank, ScaleMap, _row_blocks, bank_responses, workspace
+from rangescale.scale import ScaleBank, ScaleMap, _row_blocks, as_bank, bank_responses, workspace
 
 #: Default adaptive rule (MATLAB's ``edge(I, 'canny')``): the high threshold is this
 #: quantile of the normalised gradient magnitude, the low one ``LOW_RATIO`` times it.

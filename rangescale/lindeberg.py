@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from rangescale._validate import as_bank, as_image, border_code, positive
-from rangescale.scale import ScaleBank, filter_at
+from rangescale._validate import as_image, border_code, positive
+from rangescale.scale import ScaleBank, as_bank, filter_at
 
 
 def lindeberg_scale(image: ArrayLike, *, bank: ScaleBank | None = None, gamma: float = 0.5,

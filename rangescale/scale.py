@@ -24,7 +24,6 @@ from numpy.typing import ArrayLike, NDArray
 
 from rangescale._validate import (
     SIGMA_MAX,
-    as_bank,
     as_image,
     as_sigma,
     border_code,
@@ -216,6 +215,17 @@ class ScaleBank:
             for r0, r1, scratch, near in _block_scratch(s.shape):
                 self._weights_into(n, zf[r0:r1], weights[n, r0:r1], scratch, near)
         return weights.reshape(self.levels, *np.shape(sigma))
+
+
+def as_bank(bank, name: str = "bank"):
+    """``bank`` if it is a :class:`rangescale.ScaleBank`, ``ScaleBank()`` for ``None``."""
+    if bank is None:
+        return ScaleBank()
+    if not isinstance(bank, ScaleBank):
+        raise TypeError(f"`{name}` must be a ScaleBank or None, got {bank!r} "
+                        f"({type(bank).__name__})")
+    return bank
+
 
 
 #: Elements per block of the element-wise passes. A block's temporaries stay in the CPU
