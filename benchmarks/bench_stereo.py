@@ -62,10 +62,10 @@ def _compare(title: str, left, right, gt, gv, n_disp: int, *, gamma: float = 1.0
 
 
 def main() -> None:
-    from scenes.cache import FrameCache
+    from scenes import frame_cache
     from scenes.families import family_specs
 
-    frame = FrameCache().get(family_specs("table1", 1, seed=99)[0])
+    frame = frame_cache().get(family_specs("table1", 1, seed=99)[0])
     _compare("stereo: rendered 750x500 table1 pair, disparities 0-128, medians of 5 runs",
              frame.left, frame.right, frame.disparity, frame.valid, 128, gamma=2.2)
     for background, foreground, seed in PHOTO_PAIRS:
