@@ -37,6 +37,26 @@ def _finite(value, name: str) -> float:
     return float(value)
 
 
+def _real_array(values: ArrayLike, name: str) -> NDArray[np.float64]:
+    """``values`` as a float64 array, or a ``TypeError`` naming ``name`` when it is not
+    real-valued (complex, strings, objects, ``None``): no imaginary part silently dropped."""
+    a = np.asarray(values)
+    if a.dtype.kind not in "buif":
+        raise TypeError(f"`{name}` must be a real-valued array, got dtype {a.dtype}")
+    return a.astype(np.float64, copy=False)
+
+
+def _bool_array(values: ArrayLike, name: str) -> NDArray[np.bool_]:
+    """``values`` as a bool mask: bool, or integers that are all 0 or 1; else a
+    ``TypeError`` (a float or string mask is a mistake, not a mask)."""
+    a = np.asarray(values)
+    if a.dtype.kind == "b":
+        return a
+    if a.dtype.kind in "ui" and ((a == 0) | (a == 1)).all():
+        return a.astype(bool)
+    raise TypeError(f"`{name}` must be a boolean mask, got dtype {a.dtype}")
+
+
 @dataclass(frozen=True)
 class PinholeCamera:
     """Intrinsics of an undistorted pinhole camera.
@@ -112,7 +132,7 @@ class PinholeCamera:
 
         Points at or behind the camera (``z <= 0``) give NaN.
         """
-        p = np.asarray(points, dtype=np.float64)
+        p = _real_array(points, "points")
         if p.ndim != 2 or p.shape[1] != 3:
             raise ValueError(f"`points` must have shape (N, 3), got {p.shape}")
         z = p[:, 2]
@@ -122,7 +142,7 @@ class PinholeCamera:
         return np.stack([u, v], axis=1)
 
     def _image(self, values: ArrayLike, name: str) -> NDArray[np.float64]:
-        a = np.asarray(values, dtype=np.float64)
+        a = _real_array(values, name)
         if a.shape != self.shape:
             raise ValueError(f"`{name}` must have shape {self.shape}, got {a.shape}")
         return a
@@ -159,14 +179,14 @@ class StereoRig:
     def disparity_to_depth(self, disparity: ArrayLike) -> NDArray[np.float64]:
         """Planar depth ``Z = fx * B / d``; non-positive or non-finite disparity gives NaN
         (an infinite disparity is no point at zero depth)."""
-        d = np.asarray(disparity, dtype=np.float64)
+        d = _real_array(disparity, "disparity")
         with np.errstate(divide="ignore", invalid="ignore"):
             return np.where(np.isfinite(d) & (d > 0), self.camera.fx * self.baseline / d,
                             np.nan)
 
     def depth_to_disparity(self, depth: ArrayLike) -> NDArray[np.float64]:
         """Disparity ``d = fx * B / Z``; non-positive or non-finite depth gives NaN."""
-        z = np.asarray(depth, dtype=np.float64)
+        z = _real_array(depth, "depth")
         with np.errstate(divide="ignore", invalid="ignore"):
             return np.where(np.isfinite(z) & (z > 0), self.camera.fx * self.baseline / z,
                             np.nan)
@@ -191,10 +211,13 @@ def range_from_disparity(disparity: ArrayLike, rig: StereoRig) -> NDArray[np.flo
     ------
     ValueError
         When ``disparity`` does not have the camera's shape ``(height, width)``.
+    TypeError
+        When ``rig`` is not a :class:`StereoRig` or ``disparity`` is not real-valued.
     """
     if not isinstance(rig, StereoRig):
         raise TypeError(f"`rig` must be a StereoRig, got {type(rig).__name__}")
-    return rig.camera.depth_to_range(rig.disparity_to_depth(disparity))
+    d = rig.camera._image(disparity, "disparity")
+    return rig.camera.depth_to_range(rig.disparity_to_depth(d))
 
 
 def disparity_from_range(range_m: ArrayLike, rig: StereoRig) -> NDArray[np.float64]:

@@ -20,6 +20,8 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components, depth_first_order
 
+from rangescale.segments import _edge_map
+
 _STEPS = ((0, 1), (1, 0), (1, 1), (1, -1))  # half of the 8-neighbourhood
 
 
@@ -112,9 +114,7 @@ def link_edges(edges: ArrayLike) -> Chains:
     >>> chains.xy(int(np.argmax(chains.junction))).tolist()
     [[3, 5]]
     """
-    e = np.asarray(edges, dtype=bool)
-    if e.ndim != 2:
-        raise ValueError(f"`edges` must be 2-D, got shape {e.shape}")
+    e = _edge_map(edges)
     rows, cols = np.nonzero(e)
     n = rows.size
     if n == 0:

@@ -13,6 +13,7 @@ from numpy.typing import ArrayLike, NDArray
 from skimage.feature import peak_local_max
 
 from rangescale._validate import as_image, as_sigma, border_code, positive
+from rangescale.camera import _integer
 from rangescale.scale import ScaleBank, filter_at
 
 #: Default integration (window) scale as a multiple of the derivative scale.
@@ -129,7 +130,13 @@ def foerstner(image: ArrayLike, sigma: float | ArrayLike = 1.0, *,
     (True, True)
     """
     img = as_image(image)
+    if not isinstance(sigma, np.ndarray) and np.ndim(sigma) == 0:
+        sigma = positive(sigma, "sigma")  # as_sigma would take the string "1" for 1.0
     sig = as_sigma(sigma, img.shape)
+    if bank is not None and not isinstance(bank, ScaleBank):
+        raise TypeError(f"`bank` must be a ScaleBank, got {type(bank).__name__}")
+    if not isinstance(mode, str):
+        raise TypeError(f"`mode` must be a string, got {mode!r} ({type(mode).__name__})")
     border = border_code(mode)
     if window_sigma is not None:
         window_sigma = positive(window_sigma, "window_sigma")
@@ -198,7 +205,7 @@ def detect_corners(image: ArrayLike, sigma: float | ArrayLike = 1.0, *, q_min: f
     [(3, 4), (3, 11), (13, 4), (13, 11)]
     """
     q_min = positive(q_min, "q_min", allow_zero=True, maximum=1.0)
-    min_distance = positive(min_distance, "min_distance", integer=True)
+    min_distance = _integer(min_distance, "min_distance")
     if w_min is not None:
         w_min = positive(w_min, "w_min", allow_zero=True)
     f = foerstner(image, sigma, bank=bank, window_sigma=window_sigma, mode=mode)

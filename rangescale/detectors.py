@@ -46,10 +46,24 @@ def _bank(bank: ScaleBank | None) -> ScaleBank:
     return bank or ScaleBank()
 
 
+def _check_range(range_m, shape: tuple[int, ...]) -> None:
+    """The protocol's ``range_m``: real, of the image's shape, finite and positive (holes
+    filled); a NaN would otherwise become a NaN scale and a silently wrong edge map."""
+    r = np.asarray(range_m)
+    if r.dtype.kind not in "buif":
+        raise TypeError(f"`range_m` must be a real-valued array, got dtype {r.dtype}")
+    if r.shape != tuple(shape):
+        raise ValueError(f"`range_m` must have the image's shape {tuple(shape)}, got "
+                         f"{r.shape}")
+    if not np.isfinite(r).all() or (r <= 0).any():
+        raise ValueError("`range_m` must be finite and positive everywhere (fill its holes)")
+
+
 def constant_scale(image, range_m, *, fx: float, sigma: float, bank: ScaleBank | None = None,
                    high_quantile: float = HIGH_QUANTILE,
                    low_ratio: float = LOW_RATIO) -> EdgeResult:
     """Canny at one constant ``sigma`` (pixels); range is not used."""
+    positive(fx, "fx")  # unused, but part of the protocol: a bad value is still a bug
     return detect_edges(image, positive(sigma, "sigma"), bank=_bank(bank),
                         high_quantile=high_quantile, low_ratio=low_ratio)
 
@@ -64,6 +78,7 @@ def variable_scale(image, range_m, *, fx: float, diameter: float,
     """
     K = positive(fx, "fx") * positive(size_fraction, "size_fraction") * positive(
         diameter, "diameter")
+    _check_range(range_m, np.shape(image))
     bank = _bank(bank)
     scale = scale_from_range(range_m, K, bank=bank)
     return detect_edges(image, scale.sigma, bank=bank, high_quantile=high_quantile,
@@ -73,6 +88,7 @@ def variable_scale(image, range_m, *, fx: float, diameter: float,
 def lindeberg(image, range_m, *, fx: float, bank: ScaleBank | None = None,
               high_quantile: float = HIGH_QUANTILE, low_ratio: float = LOW_RATIO) -> EdgeResult:
     """Lindeberg's scale selection (from the image alone, range unused), then Canny."""
+    positive(fx, "fx")
     bank = _bank(bank)
     return detect_edges(image, lindeberg_scale(image, bank=bank), bank=bank,
                         high_quantile=high_quantile, low_ratio=low_ratio)
@@ -81,6 +97,7 @@ def lindeberg(image, range_m, *, fx: float, bank: ScaleBank | None = None,
 def classical(image, range_m, *, fx: float, operator: str = "sobel",
               quantile: float = 0.9) -> NDArray[np.bool_]:
     """A classical operator's binary edges (:func:`rangescale.baseline_edges`); edges only."""
+    positive(fx, "fx")
     return baseline_edges(image, operator, quantile=quantile)
 
 

@@ -7,8 +7,17 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage as ndi
 
-from rangescale._validate import check_choice, positive
+from rangescale._validate import as_image, check_choice, positive
 from rangescale.camera import _integer
+from rangescale.camera import _real_array as _real_values
+
+
+def _choice(value, choices, name: str) -> str:
+    """``check_choice`` for a name given as a string; anything else is a ``TypeError``."""
+    if not isinstance(value, str):
+        raise TypeError(f"`{name}` must be a string, one of {sorted(choices)}; got "
+                        f"{value!r} ({type(value).__name__})")
+    return check_choice(value, choices, name)
 
 
 def _nearest(values: NDArray[np.float64], valid: NDArray[np.bool_]) -> NDArray[np.float64]:
@@ -97,7 +106,7 @@ def fill_holes(values: ArrayLike, valid: ArrayLike | None = None, *,
     >>> fill_holes(np.array([[1.0, np.nan, np.nan, 4.0]])).tolist()
     [[1.0, 1.0, 4.0, 4.0]]
     """
-    check_choice(method, FILL_METHODS, "method")
+    _choice(method, FILL_METHODS, "method")
     v = _real_array(values, "values")
     if v.ndim != 2 or v.size == 0:
         raise ValueError(f"`values` must be a non-empty 2-D array, got shape {v.shape}")
@@ -123,13 +132,17 @@ def _real_array(values: ArrayLike, name: str) -> NDArray[np.float64]:
 
 def _check_hole_args(shape, model, fraction, seed, image, range_m):
     """Validate :func:`make_holes`' arguments; returns ``(h, w), fraction, seed``."""
-    check_choice(model, HOLE_MODELS, "model")
+    _choice(model, HOLE_MODELS, "model")
     if not isinstance(shape, tuple | list) or len(shape) != 2:
         raise ValueError(f"`shape` must be a pair (H, W), got {shape!r}")
     h = _integer(shape[0], "shape[0]")
     w = _integer(shape[1], "shape[1]")
     fraction = positive(fraction, "fraction", allow_zero=True, maximum=1.0)
     seed = _integer(seed, "seed", allow_zero=True)
+    if image is not None:
+        as_image(image, "image")  # real, 2-D, finite: NaN would scramble the texture order
+    if range_m is not None:
+        _real_values(range_m, "range_m")  # NaN is allowed there: a hole, taken as far
     for name, a in (("image", image), ("range_m", range_m)):
         if a is not None and np.shape(a) != (h, w):
             raise ValueError(f"`{name}` must have shape {(h, w)}, got {np.shape(a)}")

@@ -37,7 +37,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from rangescale._validate import positive
-from rangescale.segments import Segments, _pairs_within, extract_segments, merge_collinear
+from rangescale.camera import _real_array
+from rangescale.segments import (
+    Segments,
+    _edge_map,
+    _pairs_within,
+    extract_segments,
+    merge_collinear,
+)
 
 #: Length and diameter (m) of the small bomb of the paper's Table 1 scenes, the preset
 #: of :meth:`Cues.small_bomb`.
@@ -59,7 +66,8 @@ class Cues:
         Allowed separation of the two sides, ``(low, high)`` multiples of ``fx D / R``.
     angle_tolerance_deg : float
         Allowed deviation of the sides from parallel, and of their gradients from
-        antiparallel. Duplicates are merged at twice this angle (:func:`merge_duplicates`).
+        antiparallel, in (0, 90]. Duplicates are merged at twice this angle
+        (:func:`merge_duplicates`).
     min_aspect : float
         Shortest overlap of the sides, as a multiple of the expected width.
     length_tolerance : float
@@ -100,9 +108,10 @@ class Cues:
     merge_distance: float = 1.5
 
     def __post_init__(self) -> None:
-        for name in ("length", "diameter", "angle_tolerance_deg", "min_aspect", "max_range",
-                     "merge_distance"):
+        for name in ("length", "diameter", "min_aspect", "max_range", "merge_distance"):
             positive(getattr(self, name), name)
+        # Beyond 90 degrees "parallel within" means nothing (and cos() wraps round).
+        positive(self.angle_tolerance_deg, "angle_tolerance_deg", maximum=90.0)
         for name in ("length_tolerance", "min_side"):
             positive(getattr(self, name), name, allow_zero=True)
         positive(self.max_interior_edges, "max_interior_edges", allow_zero=True, maximum=1.0)
@@ -254,10 +263,10 @@ def find_ordnance(edges: ArrayLike, orientation: ArrayLike, range_m: ArrayLike, 
     """
     if not isinstance(cues, Cues):
         raise TypeError(f"`cues` must be a Cues, got {type(cues).__name__}")
-    e = np.asarray(edges, dtype=bool)
-    r_map = np.asarray(range_m, dtype=np.float64)
-    if e.ndim != 2:
-        raise ValueError(f"`edges` must be 2-D, got shape {e.shape}")
+    if segments is not None and not isinstance(segments, Segments):
+        raise TypeError(f"`segments` must be Segments, got {type(segments).__name__}")
+    e = _edge_map(edges)
+    r_map = _real_array(range_m, "range_m")
     if r_map.shape != e.shape:
         raise ValueError(f"`range_m` must have the shape of `edges` {e.shape}, got "
                          f"{r_map.shape}")
@@ -388,6 +397,8 @@ def merge_duplicates(cand: Candidates, cues: Cues) -> Candidates:
     >>> len(merge_duplicates(Candidates.concatenate([c, c]), Cues.small_bomb()))
     1
     """
+    if not isinstance(cand, Candidates):
+        raise TypeError(f"`cand` must be Candidates, got {type(cand).__name__}")
     if not isinstance(cues, Cues):
         raise TypeError(f"`cues` must be a Cues, got {type(cues).__name__}")
     if not len(cand):

@@ -24,6 +24,24 @@ from rangescale._validate import positive
 from rangescale.chains import Chains
 
 
+def _on_chains(chains: Chains, values: ArrayLike, name: str) -> NDArray[np.float64]:
+    """``values`` along the chains as float64, or raise: it must be a real 2-D map that
+    holds every chain pixel and is finite on them."""
+    a = np.asarray(values)
+    if a.dtype.kind not in "buif":
+        raise TypeError(f"`{name}` must be a real-valued (H, W) array, got dtype {a.dtype}")
+    if a.ndim != 2:
+        raise ValueError(f"`{name}` must be a 2-D array, got shape {a.shape}")
+    if len(chains.rows) and (chains.rows.max() >= a.shape[0] or
+                             chains.cols.max() >= a.shape[1]):
+        raise ValueError(f"`{name}` of shape {a.shape} does not hold the chains (pixel "
+                         f"({int(chains.cols.max())}, {int(chains.rows.max())}))")
+    out = a[chains.rows, chains.cols].astype(np.float64)
+    if not np.isfinite(out).all():
+        raise ValueError(f"`{name}` must be finite on the chains")
+    return out
+
+
 @dataclass(frozen=True)
 class Salience:
     """Salience measures of K chains; (K,) float arrays (see the module docstring).
@@ -93,12 +111,20 @@ def chain_salience(chains: Chains, magnitude: ArrayLike, orientation: ArrayLike,
     >>> float(s.length_px[0]), float(s.length_m[0]), float(s.curvature_m[0])
     (20.0, 0.3125, 0.0)
     """
+    if not isinstance(chains, Chains):
+        raise TypeError(f"`chains` must be Chains (from link_edges), got "
+                        f"{type(chains).__name__}")
     fx = positive(fx, "fx")
-    r = chains.sample(range_m).astype(np.float64)
-    if not np.isfinite(r).all() or (r <= 0).any():
+    r = _on_chains(chains, range_m, "range_m")
+    if (r <= 0).any():
         raise ValueError("`range_m` must be finite and positive on the chains (fill holes)")
-    m = chains.sample(magnitude).astype(np.float64)
-    th = chains.sample(orientation).astype(np.float64)
+    m = _on_chains(chains, magnitude, "magnitude")
+    th = _on_chains(chains, orientation, "orientation")
+    shapes = {n: np.shape(a) for n, a in (("magnitude", magnitude),
+                                          ("orientation", orientation), ("range_m", range_m))}
+    if len(set(shapes.values())) > 1:
+        raise ValueError(f"`magnitude`, `orientation` and `range_m` must have one shape, "
+                         f"got {shapes}")
     k = len(chains)
     label = chains.label
     n = label.size

@@ -20,6 +20,37 @@ from numpy.typing import ArrayLike, NDArray
 from skimage.measure import label
 
 from rangescale._validate import positive
+from rangescale.camera import _integer
+
+
+def _edge_map(edges: ArrayLike, name: str = "edges") -> NDArray[np.bool_]:
+    """``edges`` as a non-empty (H, W) bool map, or raise: ``TypeError`` unless it is
+    bool, integer or float (a float map must be finite: NaN is not an answer to "is this
+    an edge")."""
+    a = np.asarray(edges)
+    if a.dtype.kind not in "buif":
+        raise TypeError(f"`{name}` must be a bool (H, W) edge map, got dtype {a.dtype}")
+    if a.ndim != 2 or a.size == 0:
+        raise ValueError(f"`{name}` must be a non-empty 2-D edge map, got shape {a.shape}")
+    if a.dtype.kind == "f" and not np.isfinite(a).all():
+        raise ValueError(f"`{name}` contains NaN or infinite values")
+    return a.astype(bool, copy=False)
+
+
+def _values_at(values: ArrayLike, flat: NDArray[np.intp], shape: tuple[int, int],
+               name: str) -> NDArray[np.float64]:
+    """``values`` (an (H, W) real map of ``shape``) at the flat indices ``flat`` as
+    float64, or raise when it is not real, has another shape, or is not finite there."""
+    a = np.asarray(values)
+    if a.dtype.kind not in "buif":
+        raise TypeError(f"`{name}` must be a real-valued (H, W) array, got dtype {a.dtype}")
+    if a.shape != shape:
+        raise ValueError(f"`{name}` must have the shape of `edges` {shape}, got {a.shape}")
+    out = np.ravel(a).take(flat).astype(np.float64)
+    if not np.isfinite(out).all():
+        raise ValueError(f"`{name}` is NaN or infinite at {int((~np.isfinite(out)).sum())} "
+                         "edge pixels")
+    return out
 
 
 @dataclass(frozen=True)
@@ -110,27 +141,21 @@ def extract_segments(edges: ArrayLike, orientation: ArrayLike, magnitude: ArrayL
     >>> sides.centre[:, 1].round().tolist(), np.degrees(sides.normal_angle).round().tolist()
     ([39.0, 60.0], [90.0, -90.0])
     """
-    e = np.asarray(edges, dtype=bool)
-    ang = np.asarray(orientation)
-    if e.ndim != 2 or ang.shape != e.shape:
-        raise ValueError(f"`edges` and `orientation` must be 2-D of one shape, got {e.shape} "
-                         f"and {ang.shape}")
-    bins = positive(bins, "bins", integer=True)
+    e = _edge_map(edges)
+    bins = _integer(bins, "bins")
     if bins < 4:
         raise ValueError(f"`bins` must be an integer >= 4, got {bins!r}")
-    min_pixels = positive(min_pixels, "min_pixels", integer=True)
+    min_pixels = _integer(min_pixels, "min_pixels")
     max_thickness = positive(max_thickness, "max_thickness")
-    mag = None if magnitude is None else np.asarray(magnitude)
-    if mag is not None and mag.shape != e.shape:
-        raise ValueError(f"`magnitude` must have the shape of `edges` {e.shape}, got "
-                         f"{mag.shape}")
     h, w = e.shape
     flat = np.flatnonzero(e)  # flat indices: 1-D gathers are much faster than 2-D ones
+    # Only the edge pixels are read, checked and converted (float32 -> float64 is exact):
+    # a NaN direction would land in an arbitrary bin, a NaN magnitude in every score.
+    theta = _values_at(orientation, flat, e.shape, "orientation")
+    m_edges = None if magnitude is None else _values_at(magnitude, flat, e.shape, "magnitude")
     if flat.size == 0:
         return _empty()
     rows, cols = np.divmod(flat, w)
-    # Only the edge pixels are converted (float32 -> float64 is exact).
-    theta = np.ravel(ang).take(flat).astype(np.float64)
     # Every (binning, bin) is labelled in one call per binning: scikit-image labels
     # 8-connected regions of equal value, so a pixel joins only neighbours of its own bin.
     # Regions are then put in a fixed order (binning, bin, then OpenCV's scan order: the
@@ -166,8 +191,7 @@ def extract_segments(edges: ArrayLike, orientation: ArrayLike, magnitude: ArrayL
     # Pixels stay in raster order within each region, so every per-region sum adds the
     # same numbers in the same order as a per-bin labelling would.
     pix = np.concatenate(pixels)
-    m = (np.ones(pix.size) if mag is None
-         else np.ravel(mag).take(flat.take(pix)).astype(np.float64))
+    m = np.ones(pix.size) if m_edges is None else m_edges.take(pix)
     seg = _fit(rank.take(np.concatenate(labs)), count, cols.take(pix).astype(np.float64),
                rows.take(pix).astype(np.float64), theta.take(pix), m, min_pixels,
                max_thickness)
@@ -325,6 +349,8 @@ def merge_collinear(seg: Segments, *, angle_tolerance_deg: float = 10.0,
     support-weighted RMS of the members' offsets from the group's line and their own
     thicknesses).
     """
+    if not isinstance(seg, Segments):
+        raise TypeError(f"`seg` must be Segments, got {type(seg).__name__}")
     angle_tolerance_deg = positive(angle_tolerance_deg, "angle_tolerance_deg")
     max_offset = positive(max_offset, "max_offset", allow_zero=True)
     max_gap = positive(max_gap, "max_gap", allow_zero=True)

@@ -16,7 +16,7 @@ from numpy.lib.stride_tricks import as_strided
 from numpy.typing import ArrayLike, NDArray
 
 from rangescale._validate import as_image, positive
-from rangescale.camera import StereoRig, _integer, range_from_disparity
+from rangescale.camera import StereoRig, _bool_array, _integer, _real_array, range_from_disparity
 
 #: Bit pattern of float32 +inf: as uint32, every finite non-negative float is below it,
 #: and every negative one (a running sum that rounded below zero) above it.
@@ -89,6 +89,9 @@ class StereoMetrics:
 
 def _check_pair(left: ArrayLike, right: ArrayLike) -> tuple[NDArray, NDArray]:
     la, ra = np.asarray(left), np.asarray(right)
+    for name, a in (("left", la), ("right", ra)):
+        if a.dtype.kind not in "buif" or a.ndim not in (2, 3):
+            as_image(a, name)  # raises the TypeError / ValueError that names it
     if la.ndim != ra.ndim:
         raise ValueError(f"`left` and `right` must both be grey (2-D) or both colour, got "
                          f"{la.ndim}-D and {ra.ndim}-D")
@@ -142,7 +145,8 @@ def stereo_match(left: ArrayLike, right: ArrayLike, max_disparity: int, *, windo
     window : int
         Side of the square SSD window; odd, ``3 <= window <= min(H, W)``.
     log_sigma : float
-        Scale of the Gaussian in the Laplacian-of-Gaussian prefilter.
+        Scale of the Gaussian in the Laplacian-of-Gaussian prefilter,
+        ``0 < log_sigma <= min(H, W)``.
     min_disparity : int
         Smallest disparity searched, ``0 <= min_disparity < max_disparity``.
     lr_tolerance : float
@@ -159,7 +163,7 @@ def stereo_match(left: ArrayLike, right: ArrayLike, max_disparity: int, *, windo
         invalid. (A ground plane seen by the default rig changes by about 1.4 px over a
         7-row window, well inside the default 3 px.) ``> 0``.
     smooth : bool
-        Apply the 3x3 smoothing (see Notes).
+        Apply the 3x3 smoothing (see Notes); a bool, not any truthy value.
 
     Returns
     -------
@@ -212,10 +216,14 @@ def stereo_match(left: ArrayLike, right: ArrayLike, max_disparity: int, *, windo
     win = _integer(window, "window", maximum=min(h, w))
     if win < 3 or win % 2 == 0:
         raise ValueError(f"`window` must be an odd integer >= 3, got {window!r}")
-    log_sigma = positive(log_sigma, "log_sigma")
+    # A prefilter wider than the image is meaningless, and its kernel (and the one
+    # behind the noise gain) would grow without bound.
+    log_sigma = positive(log_sigma, "log_sigma", maximum=min(h, w))
     lr_tolerance = positive(lr_tolerance, "lr_tolerance", allow_zero=True)
     texture_threshold = positive(texture_threshold, "texture_threshold", allow_zero=True)
     discontinuity = positive(discontinuity, "discontinuity")
+    if not isinstance(smooth, bool | np.bool_):
+        raise TypeError(f"`smooth` must be a bool, got {smooth!r} ({type(smooth).__name__})")
 
     L, R = _log(lf, log_sigma), _log(rf, log_sigma)
     packed_l, packed_r, s_minus, s_plus = _match(L, R, d_lo, d_hi, win)
@@ -415,13 +423,13 @@ def stereo_metrics(disparity: ArrayLike, gt_disparity: ArrayLike, gt_valid: Arra
         ``bad1``, ``bad2``, ``mae``, ``rmse``, ``coverage`` and, when asked,
         ``range_rel_error``; ``.as_dict()`` gives them as a dict.
     """
-    d = np.asarray(disparity, dtype=np.float64)
-    gt = np.asarray(gt_disparity, dtype=np.float64)
-    gv = np.asarray(gt_valid, dtype=bool)
+    d = _real_array(disparity, "disparity")
+    gt = _real_array(gt_disparity, "gt_disparity")
+    gv = _bool_array(gt_valid, "gt_valid")
     if d.shape != gt.shape or gv.shape != gt.shape:
         raise ValueError(f"shapes differ: disparity {d.shape}, gt_disparity {gt.shape}, "
                          f"gt_valid {gv.shape}")
-    v = np.isfinite(d) if valid is None else np.asarray(valid, dtype=bool)
+    v = np.isfinite(d) if valid is None else _bool_array(valid, "valid")
     if v.shape != gt.shape:
         raise ValueError(f"`valid` must have shape {gt.shape}, got {v.shape}")
     both = v & gv & np.isfinite(gt) & np.isfinite(d)
@@ -431,8 +439,10 @@ def stereo_metrics(disparity: ArrayLike, gt_disparity: ArrayLike, gt_valid: Arra
     if filled_range is not None:
         if rig is None:
             raise ValueError("`rig` is needed with `filled_range`")
+        if not isinstance(rig, StereoRig):
+            raise TypeError(f"`rig` must be a StereoRig, got {type(rig).__name__}")
         r_gt = range_from_disparity(gt, rig)
-        r = np.asarray(filled_range, dtype=np.float64)
+        r = _real_array(filled_range, "filled_range")
         if r.shape != gt.shape:
             raise ValueError(f"`filled_range` must have shape {gt.shape}, got {r.shape}")
         ok = gv & np.isfinite(r_gt) & np.isfinite(r)

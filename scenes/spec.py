@@ -15,8 +15,42 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from rangescale.camera import _finite, _integer
+
 #: Bumped whenever rendering changes what a spec produces; part of every cache key.
 RENDERER_VERSION = "3"
+
+
+def _number(spec, name: str, *, low: float = 0.0, allow_low: bool = False) -> None:
+    """Check that ``spec.name`` is a finite real number above ``low`` (or at it, with
+    ``allow_low``); ``TypeError`` / ``ValueError`` naming it otherwise."""
+    v = _finite(getattr(spec, name), name)
+    if v < low or (v == low and not allow_low):
+        bound = "non-negative" if allow_low and low == 0 else (
+            "positive" if low == 0 else f"above {low}")
+        raise ValueError(f"`{name}` must be {bound}, got {v!r}")
+
+
+def _count(spec, name: str, *, minimum: int = 0) -> None:
+    """Check that ``spec.name`` is an integer (an integral float will do) >= ``minimum``."""
+    v = _integer(getattr(spec, name), name, allow_zero=True)
+    if v < minimum:
+        raise ValueError(f"`{name}` must be an integer >= {minimum}, got {v!r}")
+
+
+def _string(spec, name: str, *, empty: bool = True) -> None:
+    v = getattr(spec, name)
+    if not isinstance(v, str):
+        raise TypeError(f"`{name}` must be a string, got {v!r} ({type(v).__name__})")
+    if not empty and not v:
+        raise ValueError(f"`{name}` must not be empty")
+
+
+def _mapping(data, name: str) -> dict:
+    if not isinstance(data, dict):
+        raise TypeError(f"`{name}` must be a dict (a mapping of field names), got "
+                        f"{type(data).__name__}")
+    return data
 
 
 @dataclass(frozen=True)
@@ -39,13 +73,10 @@ class RigSpec:
 
     def __post_init__(self) -> None:
         for name in ("width", "height_px"):
-            v = getattr(self, name)
-            if int(v) != v or v < 16:
-                raise ValueError(f"`{name}` must be an integer >= 16, got {v!r}")
+            _count(self, name, minimum=16)
         for name in ("fx", "baseline", "height"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"`{name}` must be positive, got {v!r}")
+            _number(self, name)
+        _finite(self.tilt_deg, "tilt_deg")
         half_fov = math.degrees(math.atan((self.height_px / 2) / self.fx))
         if not -90 < self.tilt_deg < 90:
             raise ValueError(f"`tilt_deg` must be in (-90, 90), got {self.tilt_deg!r}")
@@ -70,9 +101,7 @@ class NoiseSpec:
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
-            v = getattr(self, f.name)
-            if not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"`{f.name}` must be non-negative, got {v!r}")
+            _number(self, f.name, allow_low=True)
 
 
 @dataclass(frozen=True)
@@ -109,14 +138,16 @@ class ObjectSpec:
     buried: float = 0.0
 
     def __post_init__(self) -> None:
+        _string(self, "kind")
         if self.kind not in OBJECT_KINDS:
             raise ValueError(f"Unknown object `kind` {self.kind!r}; choose one of "
                              f"{sorted(OBJECT_KINDS)}")
+        _string(self, "preset")
         for name in ("length", "diameter", "range_m"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"`{name}` must be positive, got {v!r}")
-        if not 0 <= self.buried <= 0.9:
+            _number(self, name)
+        for name in ("bearing_deg", "yaw_deg"):
+            _finite(getattr(self, name), name)
+        if not 0 <= _finite(self.buried, "buried") <= 0.9:
             raise ValueError(f"`buried` must be in [0, 0.9], got {self.buried!r}")
 
 
@@ -163,16 +194,22 @@ class SceneSpec:
     name: str = ""
 
     def __post_init__(self) -> None:
-        if int(self.seed) != self.seed or self.seed < 0:
-            raise ValueError(f"`seed` must be a non-negative integer, got {self.seed!r}")
+        _string(self, "family", empty=False)
+        _count(self, "seed")
+        _string(self, "texture")
         if self.texture not in ("gravel", "dots"):
             raise ValueError(f"Unknown `texture` {self.texture!r}; choose 'gravel' or 'dots'")
         for name in ("relief", "dot_radius", "warp"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"`{name}` must be non-negative, got {v!r}")
-        if int(self.rocks) != self.rocks or self.rocks < 0:
-            raise ValueError(f"`rocks` must be a non-negative integer, got {self.rocks!r}")
+            _number(self, name, allow_low=True)
+        _count(self, "rocks")
+        _string(self, "name")
+        for name, cls in (("rig", RigSpec), ("noise", NoiseSpec)):
+            if not isinstance(getattr(self, name), cls):
+                raise TypeError(f"`{name}` must be a {cls.__name__}, got "
+                                f"{type(getattr(self, name)).__name__}")
+        if not isinstance(self.objects, tuple) or not all(
+                isinstance(o, ObjectSpec) for o in self.objects):
+            raise TypeError(f"`objects` must be a tuple of ObjectSpec, got {self.objects!r}")
 
     def to_dict(self) -> dict:
         """The spec as plain JSON-able data (tuples become lists)."""
@@ -180,10 +217,15 @@ class SceneSpec:
 
     @classmethod
     def from_dict(cls, data: dict) -> SceneSpec:
-        d = dict(data)
-        d["rig"] = RigSpec(**d.get("rig", {}))
-        d["noise"] = NoiseSpec(**d.get("noise", {}))
-        d["objects"] = tuple(ObjectSpec(**o) for o in d.get("objects", ()))
+        """The inverse of :meth:`to_dict`; junk (not a dict, unknown or missing keys, a
+        bad value) is a ``TypeError`` or ``ValueError`` that names the field."""
+        d = dict(_mapping(data, "data"))
+        d["rig"] = RigSpec(**_mapping(d.get("rig", {}), "rig"))
+        d["noise"] = NoiseSpec(**_mapping(d.get("noise", {}), "noise"))
+        objects = d.get("objects", ())
+        if not isinstance(objects, list | tuple):
+            raise TypeError(f"`objects` must be a list of dicts, got {type(objects).__name__}")
+        d["objects"] = tuple(ObjectSpec(**_mapping(o, "objects[]")) for o in objects)
         return cls(**d)
 
     def canonical_json(self) -> str:
