@@ -17,10 +17,15 @@ Every test id starts with its kind:
   exactly one line, holds no ``Traceback``, and the exit code is the documented one (2
   for invalid input).
 
-``pytest tests/test_bad_inputs.py -q`` prints ``N passed, M xfailed``: N + M inputs tried;
-``-rx`` lists the xfailed ones with their reasons (gaps in files this suite does not
-fix). ``pytest tests/test_bad_inputs.py --collect-only -q | grep -c '\\[err-'`` (or
-``degenerate-``, ``view-``, ``cli-``) counts one kind.
+``pytest tests/test_bad_inputs.py -q`` prints ``N passed, M xfailed``: N + M inputs tried,
+N handled as documented; ``-rx`` lists the xfailed ones with their reasons (gaps in files
+hardened elsewhere, each with its fix). ``pytest tests/test_bad_inputs.py --collect-only
+-q | grep -c '\\[err-'`` (or ``degenerate-``, ``view-``, ``cli-``) counts one kind.
+
+The error cases are built from ``tests/checklist.py`` (one checklist per kind of
+argument: images, positive scalars) plus hand-written ones per function; scalar ids end
+in the kind of bad value (``type-str``, ``type-None``, ``nan``, ``inf``, ``negative``,
+``zero``, ``huge``, ...). Everything runs in-process on 16 x 16 arrays, no rendering.
 """
 
 from __future__ import annotations
@@ -812,13 +817,15 @@ def test_views_give_the_result_of_a_contiguous_copy(fn, args, view):
 def _cli(argv, capsys):
     from harness.cli import main
 
-    code = main(argv)
+    try:
+        code = main(argv)
+    except SystemExit as exc:  # argparse's own errors
+        code = exc.code
     err = capsys.readouterr().err
     return code, err
 
 
 def _cli_cases():
-    exp = "harness.config/runner: see the report"
     cases = [
         ("run-unknown-experiment", ["run", "no-such-experiment"], 2, "no-such-experiment", ()),
         ("run-seeds-reversed", ["run", "table1", "--seeds", "5-2"], 2, "seeds", ()),
@@ -879,7 +886,17 @@ def _cli_cases():
         ("render-out-file", ["render", "ordnance", "--count", "1", "--out", "{tmp}/afile"], 2,
          "out", ()),
     ]
-    del exp
+    usage = _xfail("harness/cli.py: argparse prints its usage (3-4 lines) before the error "
+                   "line; give build_parser a parser class whose error() is "
+                   "`self.exit(2, f'{self.prog}: error: {message}\\n')`")
+    for id_, argv, match in (
+            ("run-workers-not-int", ["run", "table1", "--workers", "x"], "workers"),
+            ("render-count-not-int", ["render", "ordnance", "--count", "x"], "count"),
+            ("compare-alpha-not-float", ["compare", "a", "b", "--alpha", "x"], "alpha"),
+            ("cache-unknown-action", ["cache", "frob"], "frob"),
+            ("unknown-command", ["bogus"], "bogus"),
+            ("run-no-experiment", ["run"], "experiment")):
+        cases.append((id_, argv, 2, match, usage))
     return [pytest.param(argv, code, match, id=f"cli-{id_}", marks=marks)
             for id_, argv, code, match, marks in cases]
 
