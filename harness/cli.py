@@ -115,7 +115,11 @@ def _cmd_check(args: argparse.Namespace) -> int:
     from harness.check import make_baseline
 
     if args.write:
-        tol = json.loads(args.tolerance)
+        try:
+            tol = json.loads(args.tolerance)
+        except ValueError as exc:
+            raise ValueError(f"`--tolerance` must be JSON like '{{\"false_negatives\": 1}}', "
+                             f"got {args.tolerance!r} ({exc})") from None
         baseline = make_baseline(args.run_dir, tol)
         from scenes.store import atomic_write_text
 
@@ -178,14 +182,22 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return result.exit_code
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse, with its errors as one line (no usage block) and exit 2."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="harness",
         description="Range-guided adaptive-scale detection: render, run, report, check.",
     )
     parser.add_argument("--debug", action="store_true",
                         help="show the traceback of an error instead of one line")
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND",
+                                parser_class=_Parser)
     p = sub.add_parser("doctor", help="check that off-screen rendering works here")
     p.set_defaults(func=_cmd_doctor)
 

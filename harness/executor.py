@@ -97,6 +97,8 @@ def run_tasks(fn: Callable, args: Sequence[Any], *, workers: int | None = None,
     workers = default_workers() if workers is None else workers
     if workers < 1:
         raise ValueError(f"`workers` must be at least 1, got {workers}")
+    if dask:
+        _probe(dask)
     bar = tqdm(total=len(args), desc=desc, disable=quiet or not args, leave=False)
     try:
         if dask:
@@ -134,6 +136,20 @@ def _run_local(fn: Callable, args: Sequence[Any], workers: int, bar) -> Iterator
             pool.shutdown(wait=True)
         else:  # the consumer stopped early, or a signal arrived
             _stop_pool(pool)
+
+
+def _probe(address: str, timeout: float = 3.0) -> None:
+    """Fail in seconds, not after the client's 20 s of retries, when nothing listens."""
+    import socket
+    from urllib.parse import urlsplit
+
+    parts = urlsplit(address if "://" in address else f"tcp://{address}")
+    if parts.scheme not in ("tcp", "tls") or not parts.hostname:
+        return  # other transports (inproc, ucx): leave it to the client
+    try:
+        socket.create_connection((parts.hostname, parts.port or 8786), timeout=timeout).close()
+    except OSError as exc:
+        raise ValueError(f"cannot reach the Dask scheduler at {address!r}: {exc}") from None
 
 
 def _run_dask(fn: Callable, args: Sequence[Any], address: str, bar) -> Iterator:

@@ -59,15 +59,20 @@ SIGMA_MIN = 0.3
 SIGMA_MAX = 1024.0
 
 
+#: The bound of :func:`sigma_bound` for the smallest images: a bank's default scales
+#: (up to 4 px) stay usable on a tiny test image, at a trivial cost.
+SIGMA_BOUND_FLOOR = 16.0
+
+
 def sigma_bound(shape: tuple[int, ...]) -> float:
-    """Largest constant ``sigma`` accepted for an image of ``shape``: ``max(H, W)``, and at
-    most :data:`SIGMA_MAX`.
+    """Largest constant ``sigma`` accepted for an image of ``shape``: ``max(H, W)`` (at
+    least :data:`SIGMA_BOUND_FLOOR`), and at most :data:`SIGMA_MAX`.
 
     A kernel cut at ``4 sigma`` is then at most four times the image's size; a wider
     Gaussian only smears the border extension over the whole image (and a ``sigma`` of
     ``1e9`` would ask for a kernel of 8e9 taps).
     """
-    return float(min(max(shape), SIGMA_MAX))
+    return float(min(max(*shape, SIGMA_BOUND_FLOOR), SIGMA_MAX))
 
 
 def check_sigma(value, name: str = "sigma", shape: tuple[int, ...] | None = None) -> float:
@@ -156,10 +161,10 @@ def positive(value, name: str, *, integer: bool = False, allow_zero: bool = Fals
         raise TypeError(f"`{name}` must be a real number, got {value!r} "
                         f"({type(value).__name__})")
     if integer:
-        if isinstance(value, float | np.floating) and not float(value).is_integer():
-            raise TypeError(f"`{name}` must be an integer, got {value!r}")
         if isinstance(value, float | np.floating) and not np.isfinite(value):
             raise ValueError(f"`{name}` must be finite, got {value!r}")
+        if isinstance(value, float | np.floating) and not float(value).is_integer():
+            raise TypeError(f"`{name}` must be an integer, got {value!r}")
         out: float | int = int(value)
     else:
         out = float(value)

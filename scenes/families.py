@@ -12,6 +12,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from rangescale.camera import _integer
 from scenes.meshes import ORDNANCE_PRESETS
 from scenes.rig import build_rig
 from scenes.spec import NoiseSpec, ObjectSpec, RigSpec, SceneSpec
@@ -24,11 +25,9 @@ TABLE1_RANGES = (4.0, 30.0)
 
 def frame_seeds(seed: int, count: int) -> list[int]:
     """Independent per-frame seeds drawn from one master seed."""
-    if int(count) != count or count < 1:
-        raise ValueError(f"`count` must be a positive integer, got {count!r}")
-    if int(seed) != seed or seed < 0:
-        raise ValueError(f"`seed` must be a non-negative integer, got {seed!r}")
-    return [int(s) for s in np.random.SeedSequence(int(seed)).generate_state(int(count))]
+    count = _integer(count, "count")
+    seed = _integer(seed, "seed", allow_zero=True)
+    return [int(s) for s in np.random.SeedSequence(seed).generate_state(count)]
 
 
 #: An object's range must exceed the drop from the camera to its centre by this much
@@ -138,6 +137,8 @@ FAMILIES: dict[str, Callable[..., list[SceneSpec]]] = {
 
 def family_specs(name: str, count: int | None = None, seed: int = 0, **kwargs) -> list[SceneSpec]:
     """Specs of a registered family; an unknown name lists the known ones."""
+    if not isinstance(name, str):
+        raise TypeError(f"the scene family must be a name, got {name!r} ({type(name).__name__})")
     if name not in FAMILIES:
         close = difflib.get_close_matches(name, FAMILIES, n=1)
         hint = f" (did you mean {close[0]!r}?)" if close else ""

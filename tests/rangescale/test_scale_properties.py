@@ -182,5 +182,8 @@ def test_bank_scale_at_the_bounds_is_well_defined():
     res = detect_edges(img, SIGMA_MIN)
     assert np.isfinite([res.low_threshold, res.high_threshold]).all()
     assert res.edges.any()
-    with pytest.raises(ValueError, match=r"between 0\.3 and 12 "):
-        canny(img, 12.5)
+    with pytest.raises(ValueError, match=r"between 0\.3 and 16 "):  # the floor, 12 < 16
+        canny(img, 16.5)
+    wide = np.zeros((12, 40))
+    with pytest.raises(ValueError, match=r"between 0\.3 and 40 "):
+        canny(wide, 40.5)
