@@ -123,7 +123,7 @@ def write_edges_report(run_dir: str | Path, *, panel: dict | None = None,
     write_atomic(run / "f_vs_range.png", f_versus_range(band_table))
     lines = [f"# {manifest['experiment']}: edges against exact ground truth "
              f"(seed {manifest['seed']})", "",
-             f"{results['scene'].nunique()} frames; one-to-one matching within "
+             f"{results['scene_hash'].nunique()} frames; one-to-one matching within "
              f"{metrics['tolerance_px']} px; P, R, F per image averaged; ODS / OIS / "
              f"AP over {metrics['thresholds']} thresholds of the thinned magnitude "
              "(BSDS protocol).", "", to_markdown(summary), "## F per range band", "",

@@ -47,8 +47,8 @@ def write_report(run_dir: str | Path, *, panels: list[dict] | None = None) -> Pa
     if panels:
         write_atomic(run / "detections.png", detection_panels(panels))
     stereo_cols = [c for c in results.columns if c.startswith("stereo_")]
-    stereo = results.drop_duplicates("scene")[stereo_cols].median() if stereo_cols else None
-    frames = results["scene"].nunique()
+    stereo = results.drop_duplicates("scene_hash")[stereo_cols].median() if stereo_cols else None
+    frames = results["scene_hash"].nunique()
     lines = [
         f"# {manifest['experiment']}: ordnance recognition ({seed_text})",
         "",

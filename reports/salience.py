@@ -64,7 +64,7 @@ def write_salience_report(run_dir: str | Path, pairs: dict, *, panel: dict | Non
     lines = [f"# {manifest['experiment']}: edge salience with range (seed {manifest['seed']})",
              "", f"{len(results)} chains of at least "
              f"{manifest['evaluation']['min_chain']} pixels on "
-             f"{results['scene'].nunique()} frames; {int(results['object'].sum())} on object "
+             f"{results['scene_hash'].nunique()} frames; {int(results['object'].sum())} on object "
              "boundaries, the rest on terrain texture. Average precision of ranking object "
              "chains first (higher is better; `(chance)` is a random ranking).", "",
              to_markdown(table)]

@@ -29,7 +29,7 @@ def recognition_table(results: pd.DataFrame, *, with_paper: bool = True) -> pd.D
     smallest range at which the method missed; with the paper's numbers alongside."""
     g = results.groupby("method", sort=False)
     table = pd.DataFrame({
-        "frames": g["scene"].nunique(),
+        "frames": g["scene_hash"].nunique(),
         "objects": g["objects"].sum(),
         "false_negatives": g["false_negatives"].sum(),
         "false_positives": g["false_positives"].sum(),
@@ -83,7 +83,7 @@ def band_table(results: pd.DataFrame, bands=RANGE_BANDS) -> pd.DataFrame:
     fn = results.assign(band=band).pivot_table(index="method", columns="band",
                                                values="false_negatives", aggfunc="sum",
                                                observed=False).reindex(method_order(results))
-    objects = results.assign(band=band).drop_duplicates("scene").groupby(
+    objects = results.assign(band=band).drop_duplicates("scene_hash").groupby(
         "band", observed=False)["objects"].sum()
     fn.loc["objects"] = objects
     fn.columns = [str(c) for c in fn.columns]
