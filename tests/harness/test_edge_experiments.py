@@ -44,6 +44,14 @@ def test_corners_ci_runs_and_reports(tmp_path, frame_cache_root):
                          cache_root=frame_cache_root, quiet=True)
     results = pd.read_csv(run / "results.csv", dtype={"method": str})
     assert (results["corners"] > 0).all()
+    density = {m: np.nanmean([json.loads(x) for x in g["density"]], axis=0)
+               for m, g in results.groupby("method")}
+    # The paper's Fig. 6 in miniature: near the camera more smoothing finds fewer corners,
+    # and the range-guided scale keeps far corners that sigma 4 smooths away.
+    near = [density[m][0] for m in ("1.0", "2.0", "4.0")]
+    assert near[0] > near[1] > near[2] > 0, near
+    assert density["variable"][0] <= 1.05 * density["4.0"][0]
+    assert np.nansum(density["variable"][3:]) > np.nansum(density["4.0"][3:])
     text = report_run(run).read_text()
     assert "flatness_sd_log" in text
 
@@ -86,8 +94,14 @@ def test_photograph_figures_have_every_method_and_fewer_edges_when_smoother():
 def test_salience_ci_runs_and_reports(tmp_path, frame_cache_root):
     run = run_experiment("salience-ci", out=tmp_path / "run", workers=1,
                          cache_root=frame_cache_root, quiet=True)
+    from reports.salience import average_precision
+
     results = pd.read_csv(run / "results.csv", dtype={"method": str})
     assert results["object"].any() and (~results["object"]).any()
+    chance = results["object"].mean()
+    for measure in ("strength_px", "strength_m"):  # object boundaries rank high
+        ap = average_precision(results[measure].to_numpy(), results["object"].to_numpy())
+        assert ap > 2 * chance, (measure, ap, chance)
     text = report_run(run).read_text()
     assert "strength_m" in text and "(chance)" in text
 

@@ -175,3 +175,28 @@ def test_a_signal_stops_every_worker_and_keeps_finished_tasks(tmp_path, frame_ca
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["timings"]["tasks_reused"] >= kept - 1  # at most one was mid-write
     assert len(manifest["tasks"]["finished"]) == 6
+
+
+def test_a_report_reads_only_the_run_folder(tmp_path, frame_cache_root, monkeypatch):
+    """No frame cache, no experiment file, no detector: the run folder is enough."""
+    import scenes.cache
+    from harness import pipeline
+    from harness.reporting import report_run
+
+    toml = _toml(tmp_path, count=2)
+    out = tmp_path / "run"
+    _run(toml, out, frame_cache_root)
+    toml.unlink()
+    monkeypatch.setenv("RANGESCALE_CACHE", str(tmp_path / "empty"))
+
+    def forbidden(*args, **kwargs):
+        raise AssertionError("the report computed something")
+
+    monkeypatch.setattr(scenes.cache.FrameCache, "load", forbidden)
+    monkeypatch.setattr(scenes.cache.FrameCache, "get", forbidden)
+    monkeypatch.setattr(pipeline, "run_method", forbidden)
+    monkeypatch.setattr(pipeline, "frame_range", forbidden)
+    text = report_run(out).read_text()
+    assert "| 2.0 |" in text
+    assert (out / "detections.png").stat().st_size > 0  # figure data saved with the run
+    assert (out / "report.html").stat().st_size > 0

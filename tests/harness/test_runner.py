@@ -134,7 +134,7 @@ def test_check_passes_on_its_baseline_and_fails_when_degraded(tiny, tmp_path):
     ok, lines = check(degraded, base)
     assert not ok
     text = "\n".join(lines)
-    assert "REGRESSED" in text and "variable" in text
+    assert any("variable" in line and "REGRESSED" in line for line in lines), text
 
 
 def test_unknown_experiment_lists_shipped(tmp_path):
