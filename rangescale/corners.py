@@ -130,8 +130,6 @@ def foerstner(image: ArrayLike, sigma: float | ArrayLike = 1.0, *,
     (True, True)
     """
     img = as_image(image)
-    if not isinstance(sigma, np.ndarray) and np.ndim(sigma) == 0:
-        sigma = positive(sigma, "sigma")  # as_sigma would take the string "1" for 1.0
     sig = as_sigma(sigma, img.shape)
     if bank is not None and not isinstance(bank, ScaleBank):
         raise TypeError(f"`bank` must be a ScaleBank, got {type(bank).__name__}")

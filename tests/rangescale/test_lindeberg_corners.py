@@ -108,3 +108,14 @@ def test_corner_bad_input():
         detect_corners(np.zeros((8, 8)), min_distance=2.5)
     with pytest.raises(ValueError, match="gamma"):
         lindeberg_scale(np.zeros((8, 8)), gamma=-1)
+
+
+def test_corners_take_a_scale_map_as_canny_does():
+    import rangescale as rs
+
+    img = np.zeros((40, 40), np.float32)
+    img[10:30, 10:30] = 1.0
+    scale = rs.scale_from_range(np.full(img.shape, 10.0), K=20.0)  # sigma 2 everywhere
+    a, b = rs.foerstner(img, scale), rs.foerstner(img, scale.sigma)
+    assert np.array_equal(a.w, b.w) and np.array_equal(a.q, b.q)
+    assert np.array_equal(rs.detect_corners(img, scale).xy, rs.detect_corners(img, 2.0).xy)
