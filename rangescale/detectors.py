@@ -47,16 +47,16 @@ def _bank(bank: ScaleBank | None) -> ScaleBank:
 
 
 def _check_range(range_m, shape: tuple[int, ...]) -> None:
-    """The protocol's ``range_m``: real, of the image's shape, finite and positive (holes
-    filled); a NaN would otherwise become a NaN scale and a silently wrong edge map."""
+    """The protocol's ``range_m``: real, of the image's shape. The harness fills its holes;
+    a pixel that is still NaN, infinite or not positive is an invalid range, which
+    :func:`rangescale.scale_from_range` smooths at the bank's largest scale (never a NaN
+    scale)."""
     r = np.asarray(range_m)
     if r.dtype.kind not in "buif":
         raise TypeError(f"`range_m` must be a real-valued array, got dtype {r.dtype}")
     if r.shape != tuple(shape):
         raise ValueError(f"`range_m` must have the image's shape {tuple(shape)}, got "
                          f"{r.shape}")
-    if not np.isfinite(r).all() or (r <= 0).any():
-        raise ValueError("`range_m` must be finite and positive everywhere (fill its holes)")
 
 
 def constant_scale(image, range_m, *, fx: float, sigma: float, bank: ScaleBank | None = None,

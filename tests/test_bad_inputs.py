@@ -413,8 +413,8 @@ def _error_cases():
     for name in ("diameter", "size_fraction"):
         extend(scalar_cases("variable_scale", name, lambda v, n=name: detectors.variable_scale(
             IMG, RANGE, fx=50.0, **{"diameter": 0.1, n: v})))
-    add("variable_scale-range_m-nan", lambda: detectors.variable_scale(
-        IMG, _nan_at(RANGE), fx=50.0, diameter=0.1), ValueError, "range_m")
+    add("variable_scale-range_m-all-nan", lambda: detectors.variable_scale(
+        IMG, np.full((16, 16), np.nan), fx=50.0, diameter=0.1), ValueError, "range_m")
     add("variable_scale-range_m-shape", lambda: detectors.variable_scale(
         IMG, RANGE[:8], fx=50.0, diameter=0.1), ValueError, "range_m")
     add("variable_scale-range_m-zero", lambda: detectors.variable_scale(
@@ -692,6 +692,11 @@ def _degenerate_cases():
             r = fn(np.full((16, 16), 0.5, np.float32), RANGE, fx=50.0, **kw)
             assert not r.edges.any() and _finite(r.magnitude, r.gx, r.gy)
 
+    def detectors_nan_range_is_invalid_not_nan():
+        # Holes left in the range are smoothed at the largest scale, never a NaN scale.
+        r = detectors.variable_scale(IMG, _nan_at(RANGE), fx=50.0, diameter=0.1)
+        assert _finite(r.magnitude, r.gx, r.gy) and np.isfinite(r.sigma).all()
+
     def scale_nan_range_is_invalid():
         # DESIGN section 7: NaN range is an invalid pixel (largest scale), not an error.
         m = rs.scale_from_range(_nan_at(RANGE), 10.0)
@@ -709,7 +714,7 @@ def _degenerate_cases():
         corners_constant, corners_map_of_scales, ordnance_no_edges, ordnance_one_pixel,
         segments_empty, segments_nan_off_edges, chains_empty, salience_one_pixel,
         merge_empty, detectors_constant, detectors_single_range,
-        scale_nan_range_is_invalid)]
+        scale_nan_range_is_invalid, detectors_nan_range_is_invalid_not_nan)]
 
 
 @pytest.mark.parametrize("check", _degenerate_cases())
