@@ -1,4 +1,6 @@
-"""The one door to pyrender: platform selection and the numpy-2 shim, then the import.
+"""The one door to pyrender: platform selection and the numpy-2 shim, then the import;
+the renderer it opens reuses its shader programs, and :func:`split_alpha` reads the alpha
+channel that pyrender does not return on OSMesa.
 
 Everything in this project that needs pyrender calls :func:`load_pyrender` rather than
 importing it, so that ``PYOPENGL_PLATFORM`` is decided and ``np.infty`` exists before
@@ -49,7 +51,9 @@ def open_renderer(width: int, height: int):
     platform = os.environ.get("PYOPENGL_PLATFORM", DEFAULT_PLATFORM)
     try:
         pyrender = load_pyrender()
-        return pyrender.OffscreenRenderer(width, height)
+        renderer = pyrender.OffscreenRenderer(width, height)
+        _compile_shaders_once(renderer)
+        return renderer
     except ImportError as exc:
         raise RenderUnavailable(_explain(platform, exc)) from exc
     except Exception as exc:  # PyOpenGL raises a zoo of types when a platform is absent
@@ -65,3 +69,47 @@ def _explain(platform: str, exc: BaseException) -> str:
         return (f"PYOPENGL_PLATFORM={platform!r} cannot be opened: unset it or use "
                 f"'osmesa' (with libosmesa6) or 'egl' ({text})")
     return f"cannot open an off-screen {platform} context: {text}"
+
+
+def _compile_shaders_once(renderer) -> None:
+    """Make ``renderer`` reuse its compiled shader programs.
+
+    pyrender 0.1.45 keys its program cache by ``OpenGL.contextdata.getContext()``, which
+    on OSMesa is a new ctypes pointer object, hashed by identity, on every call: every
+    draw compiled and linked a new program and kept it (nine per frame, 5-10 ms of each
+    pass). A renderer owns one context, so the key without it is exact. Another pyrender
+    version without that cache is left alone (tests/scenes/test_render_steps.py notices).
+    """
+    cache = getattr(getattr(renderer, "_renderer", None), "_program_cache", None)
+    if cache is None:
+        return
+    compile_program = cache.get_program
+    programs = {}
+
+    def get_program(vertex_shader, fragment_shader, geometry_shader=None, defines=None):
+        key = (vertex_shader, fragment_shader, geometry_shader,
+               tuple(sorted((defines or {}).items())))
+        if key not in programs:
+            programs[key] = compile_program(vertex_shader, fragment_shader,
+                                            geometry_shader, defines)
+        return programs[key]
+
+    cache.get_program = get_program
+
+
+def split_alpha(renderer, colour: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """RGB and alpha of the pass just drawn. pyrender returns RGBA when it renders into
+    its own framebuffer (EGL); on OSMesa it reads RGB only, so the alpha is read here."""
+    if colour.shape[-1] == 4:
+        return colour[..., :3], colour[..., 3]
+    from OpenGL import GL  # loaded by load_pyrender, on the platform chosen there
+
+    h, w = colour.shape[:2]
+    renderer._platform.make_current()
+    try:
+        GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, 0)
+        GL.glReadBuffer(GL.GL_FRONT)
+        rgba = GL.glReadPixels(0, 0, w, h, GL.GL_RGBA, GL.GL_UNSIGNED_BYTE)
+    finally:
+        renderer._platform.make_uncurrent()
+    return colour, np.flip(np.frombuffer(rgba, np.uint8).reshape(h, w, 4)[..., 3], 0)

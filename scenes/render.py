@@ -31,7 +31,7 @@ from numpy.typing import NDArray
 
 from rangescale.camera import PinholeCamera
 from scenes.frame import Frame, with_derived
-from scenes.gl import load_pyrender, open_renderer
+from scenes.gl import load_pyrender, open_renderer, split_alpha
 from scenes.meshes import (
     ORDNANCE_PRESETS,
     Heightfield,
@@ -149,35 +149,8 @@ def _get_renderer(width: int, height: int):
         else:
             atexit.register(_release_renderer)
         _renderer = open_renderer(width, height)
-        _compile_shaders_once(_renderer)
         _renderer_size = (width, height)
     return _renderer
-
-
-def _compile_shaders_once(renderer) -> None:
-    """Make ``renderer`` reuse its compiled shader programs.
-
-    pyrender 0.1.45 keys its program cache by ``OpenGL.contextdata.getContext()``, which
-    on OSMesa is a new ctypes pointer object, hashed by identity, on every call: every
-    draw compiled and linked a new program and kept it (nine per frame, 5-10 ms of each
-    pass). A renderer owns one context, so the key without it is exact. Another pyrender
-    version without that cache is left alone (tests/scenes/test_render_steps.py notices).
-    """
-    cache = getattr(getattr(renderer, "_renderer", None), "_program_cache", None)
-    if cache is None:
-        return
-    compile_program = cache.get_program
-    programs = {}
-
-    def get_program(vertex_shader, fragment_shader, geometry_shader=None, defines=None):
-        key = (vertex_shader, fragment_shader, geometry_shader,
-               tuple(sorted((defines or {}).items())))
-        if key not in programs:
-            programs[key] = compile_program(vertex_shader, fragment_shader,
-                                            geometry_shader, defines)
-        return programs[key]
-
-    cache.get_program = get_program
 
 
 def _release_renderer() -> None:
@@ -495,7 +468,7 @@ def _render_views(stage: _Stage, rig: VehicleRig, timings: dict | None = None) -
     r = _get_renderer(rig.camera.width, rig.camera.height)
     with _timed(timings, "pass: left colour+depth"):
         left_rgba, left_depth = r.render(scene, pyrender.RenderFlags.RGBA)
-        left_rgb, left_alpha = _split_alpha(r, left_rgba)
+        left_rgb, left_alpha = split_alpha(r, left_rgba)
     segmentation = None
     if stage.needs_segmentation:
         with _timed(timings, "pass: left segmentation"):
@@ -504,24 +477,6 @@ def _render_views(stage: _Stage, rig: VehicleRig, timings: dict | None = None) -
     with _timed(timings, "pass: right colour+depth"):
         right_rgb, right_depth = r.render(scene)
     return _Views(left_rgb, left_depth, left_alpha, right_rgb, right_depth, segmentation)
-
-
-def _split_alpha(renderer, colour: NDArray[np.uint8]) -> tuple[NDArray, NDArray]:
-    """RGB and alpha of the pass just drawn. pyrender returns RGBA when it renders into
-    its own framebuffer (EGL); on OSMesa it reads RGB only, so the alpha is read here."""
-    if colour.shape[-1] == 4:
-        return colour[..., :3], colour[..., 3]
-    from OpenGL import GL  # loaded by load_pyrender, on the platform chosen there
-
-    h, w = colour.shape[:2]
-    renderer._platform.make_current()
-    try:
-        GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, 0)
-        GL.glReadBuffer(GL.GL_FRONT)
-        rgba = GL.glReadPixels(0, 0, w, h, GL.GL_RGBA, GL.GL_UNSIGNED_BYTE)
-    finally:
-        renderer._platform.make_uncurrent()
-    return colour, np.flip(np.frombuffer(rgba, np.uint8).reshape(h, w, 4)[..., 3], 0)
 
 
 @contextmanager
