@@ -38,8 +38,9 @@ if [ ! -x "$VENV/bin/python" ]; then
 fi
 
 # Reinstall only when the project metadata, this script or the lock changed.
-want=$(cat pyproject.toml scripts/bootstrap.sh "$([ "$LOCK" = none ] || echo "$LOCK")" \
-       2>/dev/null | sha256sum | cut -d' ' -f1)-$LOCK
+inputs=(pyproject.toml scripts/bootstrap.sh)
+if [ "$LOCK" != none ]; then inputs+=("$LOCK"); fi
+want=$(cat "${inputs[@]}" | sha256sum | cut -d' ' -f1)-$LOCK
 if [ -f "$STAMP" ] && [ "$(cat "$STAMP")" = "$want" ]; then
     echo "bootstrap: $VENV is up to date"
     exit 0
