@@ -131,16 +131,25 @@ def check_methods(methods: tuple[Method, ...], cfg: PipelineConfig) -> None:
     plugins.resolve(cfg.matcher, "matcher")
 
 
+def _digest(fns: list[Callable]) -> str:
+    """Digest of the source of the modules of ``fns`` ("" for none)."""
+    if not fns:
+        return ""
+    return hashlib.sha256("\0".join(plugins.source_of(f) for f in fns).encode()).hexdigest()[:16]
+
+
+def _stereo_plugins(cfg: PipelineConfig) -> list[Callable]:
+    """The plug-in hole filler and matcher of a config (the built-ins are not plug-ins)."""
+    return [plugins.resolve(ref, kind) for ref, kind in ((cfg.fill, "fill"),
+                                                         (cfg.matcher, "matcher"))
+            if ref not in FILL_METHODS and ref not in plugins.BUILTINS[kind]]
+
+
 def plugin_sources(methods: tuple[Method, ...], cfg: PipelineConfig) -> str:
     """Digest of the source of every plug-in an experiment uses ("" when none): plug-ins
     live outside the fingerprinted packages, so their code must count on its own."""
-    texts = [plugins.source_of(method_call(m, cfg)[0]) for m in methods if m.detector]
-    for ref, kind in ((cfg.fill, "fill"), (cfg.matcher, "matcher")):
-        if ref not in FILL_METHODS and ref not in plugins.BUILTINS[kind]:
-            texts.append(plugins.source_of(plugins.resolve(ref, kind)))
-    if not texts:
-        return ""
-    return hashlib.sha256("\0".join(texts).encode()).hexdigest()[:16]
+    return _digest([method_call(m, cfg)[0] for m in methods if m.detector]
+                   + _stereo_plugins(cfg))
 
 
 def run_method(m: Method, cfg: PipelineConfig, image: np.ndarray, range_m: np.ndarray,
@@ -165,13 +174,10 @@ def _as_dict(metrics) -> dict:
 
 
 def _range_key(frame_key: str, cfg: PipelineConfig) -> str:
-    """What decides a frame's stereo range: the frame, the code and the parameters."""
-    plug = "".join(plugins.source_of(plugins.resolve(r, k))
-                   for r, k in ((cfg.matcher, "matcher"),)
-                   if r not in plugins.BUILTINS["matcher"])
+    """What decides a frame's stereo range: the frame, the code (plug-ins included) and
+    the parameters."""
     params = {"matcher": cfg.matcher, "fill": cfg.fill, "max_disparity": cfg.max_disparity,
-              "window": cfg.stereo_window,
-              "plugin": hashlib.sha256(plug.encode()).hexdigest()[:12] if plug else ""}
+              "window": cfg.stereo_window, "plugins": _digest(_stereo_plugins(cfg))}
     return f"{frame_key}|{fingerprint(RANGE_SOURCES, RANGE_LIBRARIES)}|" + json.dumps(
         params, sort_keys=True)
 
