@@ -104,3 +104,37 @@ def test_resolve_names_builtins_entry_points_and_references():
         plugins.resolve("rangescale.detectors:SIZE_FRACTION")
     with pytest.raises(ValueError, match="Unknown plug-in kind"):
         plugins.resolve("x", "renderer")
+
+
+def test_plugin_filler_and_matcher_run_in_the_holes_experiment(tmp_path, frame_cache_root,
+                                                               monkeypatch):
+    from rangescale import stereo_match
+
+    calls = {"fill": 0, "match": 0}
+    mod = type(sys)("my_holes_plugin")
+
+    def fill(range_m, valid):  # the median of the valid range everywhere else
+        calls["fill"] += 1
+        out = np.array(range_m, float)
+        out[~valid] = np.median(out[valid])
+        return out
+
+    def match(left, right, max_disparity, *, window=7):
+        calls["match"] += 1
+        return stereo_match(left, right, max_disparity, window=window)
+
+    mod.fill, mod.match = fill, match
+    monkeypatch.setitem(sys.modules, "my_holes_plugin", mod)
+    path = tmp_path / "holes-plug.toml"
+    path.write_text('include = "holes-ci"\nname = "holes-plug"\n'
+                    '[pipeline]\nmatcher = "my_holes_plugin:match"\n'
+                    '[evaluation]\nfills = ["nearest", "my_holes_plugin:fill"]\n'
+                    '[scenes]\nfamily = ["table1"]\ncount = [1]\n')
+    run = run_experiment(str(path), out=tmp_path / "run", workers=1,
+                         cache_root=frame_cache_root, quiet=True)
+    results = pd.read_csv(run / "results.csv")
+    assert set(results["fill"]) == {"nearest", "my_holes_plugin:fill"}
+    assert calls["match"] == 1 and calls["fill"] > 0
+    err = results.groupby("fill")["range_rel_error"].mean()
+    # A constant fill is a worse guess of a ground plane's range than the nearest pixel.
+    assert err["my_holes_plugin:fill"] > err["nearest"]
