@@ -221,11 +221,11 @@ def run_experiment(experiment: str | Path, *, seed: int | None = None,
     if seed is not None and seeds is not None:
         raise ValueError("give `seed` or `seeds`, not both")
     first = load_experiment(experiment, seed=seed)
-    seed_list = tuple(seeds) if seeds is not None else (first.seed,)
+    # The seeds of the command line, else the file's (`[scenes].seed` or `.seeds`).
+    seed_list = tuple(seeds) if seeds is not None else tuple(first.seeds)
     if not seed_list:
         raise ValueError("`seeds` is empty")
-    exps = {s: first if s == first.seed else load_experiment(experiment, seed=s)
-            for s in seed_list}
+    exps = {s: load_experiment(experiment, seed=s) for s in seed_list}
     exp = exps[seed_list[0]]
     run_dir = _check_out(out) if out is not None else default_run_dir(exp.name, seed_list)
     run_dir.mkdir(parents=True, exist_ok=True)
