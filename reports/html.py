@@ -649,6 +649,10 @@ def _legend() -> str:
             "</p>")
 
 
+#: Miss cards per method in a run's page (nearest first).
+MAX_CARDS = 24
+
+
 def _recognition_html(run: Path, manifest: dict, *, expand: bool = False
                       ) -> tuple[str, list[tuple[str, str]], str]:
     """The misses and false positives of a recognition run, the nav entries, and a
@@ -667,6 +671,11 @@ def _recognition_html(run: Path, manifest: dict, *, expand: bool = False
     tasks = _Tasks(run)
     obj = ["seed", "scene_hash", "object_id"]
     n_objects = len(outcomes.drop_duplicates(obj))
+    # The nearest MAX_CARDS misses of each method get a card (a ten-seed run has over a
+    # thousand misses; every one is in outcomes.csv).
+    shown = {m: set(map(tuple, g.sort_values(["range_m", *obj], kind="stable")
+                         [obj].head(MAX_CARDS).astype(str).to_numpy()))
+             for m, g in misses.groupby(misses["method"].astype(str))}
 
     parts = ['<h2 id="misses">Misses</h2>']
     if misses.empty:
@@ -694,8 +703,10 @@ def _recognition_html(run: Path, manifest: dict, *, expand: bool = False
                     cells.append('<td class="hit">·</td>')
                 else:
                     k += 1
-                    cells.append(f'<td class="miss"><a href="#miss-{_e(_slug(m))}-'
-                                 f'{_e(key[1])}-{_e(key[0])}-{_e(key[2])}" '
+                    target = (f"miss-{_slug(m)}-{key[1]}-{key[0]}-{key[2]}"
+                              if tuple(map(str, key)) in shown.get(m, ()) else
+                              f"method-{_slug(m)}")
+                    cells.append(f'<td class="miss"><a href="#{_e(target)}" '
                                  f'title="missed by {_e(m)}">✗</a></td>')
             cells.append(f'<td class="num">{k} of {len(methods)}</td>')
             rows.append(cells)
@@ -719,7 +730,11 @@ def _recognition_html(run: Path, manifest: dict, *, expand: bool = False
             body.append('<p class="none">No object missed.</p>')
         else:
             body.append('<div class="cards">' + "".join(
-                _miss_card(run, tasks, r, m) for r in mm.itertuples(index=False)) + "</div>")
+                _miss_card(run, tasks, r, m)
+                for r in mm.head(MAX_CARDS).itertuples(index=False)) + "</div>")
+            if len(mm) > MAX_CARDS:
+                body.append(f'<p class="none">The nearest {MAX_CARDS} of {len(mm)} misses; '
+                            "every one is in outcomes.csv.</p>")
         body.append(_false_positive_table(mf))
         parts.append(f'<details id="method-{_e(_slug(m))}"{" open" if expand else ""}>'
                      f"<summary>{_e(m)}"
