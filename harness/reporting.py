@@ -15,6 +15,7 @@ import cv2
 import numpy as np
 import pandas as pd
 
+from reports._io import read_manifest
 from reports.recognition import write_report
 
 
@@ -29,15 +30,9 @@ def _image(run: Path, name: str) -> np.ndarray | None:
 
 
 def _manifest(run: Path) -> dict:
-    path = run / "manifest.json"
-    if not path.exists():
-        raise FileNotFoundError(f"no manifest.json in {run} (run `harness run` first)")
-    try:
-        manifest = json.loads(path.read_text())
-    except ValueError as exc:
-        raise ValueError(f"{path} is not valid JSON ({exc})") from None
-    if not isinstance(manifest, dict) or "kind" not in manifest:
-        raise ValueError(f"{path} is not a run manifest")
+    manifest = read_manifest(run)
+    if "kind" not in manifest:
+        raise ValueError(f"{run / 'manifest.json'} is not a run manifest (it has no kind)")
     return manifest
 
 

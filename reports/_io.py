@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import tempfile
 from pathlib import Path
@@ -26,3 +27,19 @@ def write_atomic(path: str | os.PathLike, data: bytes | str) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def read_manifest(run: str | os.PathLike) -> dict:
+    """A run folder's ``manifest.json``, or a one-line ``FileNotFoundError`` /
+    ``ValueError`` saying why it cannot serve."""
+    path = Path(run) / "manifest.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"no manifest.json in {Path(run)} (run `harness run` first)")
+    try:
+        manifest = json.loads(path.read_text())
+    except ValueError as exc:
+        raise ValueError(f"{path} is not valid JSON ({exc})") from None
+    if not isinstance(manifest, dict):
+        raise ValueError(f"{path} is not a run manifest (a JSON object), got "
+                         f"{type(manifest).__name__}")
+    return manifest

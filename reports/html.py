@@ -23,7 +23,7 @@ import cv2
 import numpy as np
 import pandas as pd
 
-from reports._io import write_atomic
+from reports._io import read_manifest, write_atomic
 
 #: The eight bytes every PNG file starts with.
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -386,20 +386,6 @@ def _table_key(header: list[str], rows: list[list[str]]) -> tuple:
 
 
 # --- the run page -----------------------------------------------------------------------
-
-def _manifest(run: Path) -> dict:
-    path = run / "manifest.json"
-    if not path.is_file():
-        raise FileNotFoundError(f"no manifest.json in {run} (run `harness run` first)")
-    try:
-        manifest = json.loads(path.read_text())
-    except ValueError as exc:
-        raise ValueError(f"{path} is not valid JSON ({exc})") from None
-    if not isinstance(manifest, dict):
-        raise ValueError(f"{path} is not a run manifest (a JSON object), got "
-                         f"{type(manifest).__name__}")
-    return manifest
-
 
 def _read_csv(path: Path) -> pd.DataFrame | None:
     if not path.is_file():
@@ -817,7 +803,7 @@ def run_html(run_dir: str | Path, *, expand: bool = False) -> str:
     run = Path(run_dir)
     if not run.is_dir():
         raise FileNotFoundError(f"`run_dir` {str(run)!r} is not a folder")
-    manifest = _manifest(run)
+    manifest = read_manifest(run)
     results = _read_csv(run / "results.csv")
     md_files = sorted(p for p in run.glob("*.md") if p.is_file())
     texts = {p.name: p.read_text(errors="replace") for p in md_files}
