@@ -1,5 +1,6 @@
 """The regression gate on the full Table 1 (48 frames): a degraded copy of the variable
-detector is caught, an identical one passes. Slow (minutes): `make test-slow`."""
+detector is caught, an identical one passes. Slow (about a minute from a cold cache):
+`make test-slow`."""
 
 from __future__ import annotations
 
