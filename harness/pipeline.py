@@ -16,7 +16,7 @@ import hashlib
 import json
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field, is_dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -24,7 +24,9 @@ from harness import plugins
 from rangescale import (
     FILL_METHODS,
     ScaleBank,
+    lindeberg_scale,
     range_from_disparity,
+    scale_from_range,
     stereo_metrics,
 )
 from rangescale.detectors import check_output
@@ -169,10 +171,6 @@ def run_method(m: Method, cfg: PipelineConfig, image: np.ndarray, range_m: np.nd
         raise MethodError(f"method {m.name!r} failed: {text}") from exc
 
 
-def _as_dict(metrics) -> dict:
-    return asdict(metrics) if is_dataclass(metrics) else dict(metrics)
-
-
 def _range_key(frame_key: str, cfg: PipelineConfig) -> str:
     """What decides a frame's stereo range: the frame, the code (plug-ins included) and
     the parameters."""
@@ -212,12 +210,25 @@ def frame_range(frame: Frame, cfg: PipelineConfig, *, frame_key: str | None = No
     valid = np.isfinite(values)
     quality = stereo_metrics(values, frame.disparity, frame.valid, valid=valid, rig=rig,
                              filled_range=filled)
-    return filled, {f"stereo_{k}": v for k, v in _as_dict(quality).items()}
+    return filled, {f"stereo_{k}": v for k, v in quality.as_dict().items()}
 
 
 def scale_constant(frame: Frame, cfg: PipelineConfig) -> float:
     """``K = fx * size_fraction * D`` in pixel-metres."""
     return frame.rig["fx"] * cfg.size_fraction * cfg.cues.diameter
+
+
+def method_scale(frame: Frame, m: Method, cfg: PipelineConfig, range_m: np.ndarray):
+    """The scale a method smooths with, for operators that take a scale rather than a
+    detector (the corner experiment): a float, or a per-pixel map."""
+    if m.sigma == "variable":
+        return scale_from_range(range_m, scale_constant(frame, cfg), bank=cfg.bank)
+    if m.sigma == "lindeberg":
+        return lindeberg_scale(frame.left, bank=cfg.bank)
+    if m.sigma is None:
+        raise ValueError(f"method {m.name!r} has no scale; this experiment needs `sigma` "
+                         "(a number, 'variable' or 'lindeberg')")
+    return float(m.sigma)
 
 
 def scale_facts(frame: Frame, cfg: PipelineConfig, range_m: np.ndarray) -> dict:

@@ -25,7 +25,7 @@ import shutil
 import signal
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -311,7 +311,7 @@ def _run(exps: dict[int, Experiment], seed_list, run_dir: Path, source, workers,
         "experiment": exp.name, "kind": exp.kind, "experiment_source": str(source),
         "version": exp.version, "config": exp.raw, "config_hash": exp.config_hash,
         "methods": [m.name for m in exp.methods], "metrics": dict(exp.metrics),
-        "evaluation": _plain(exp.evaluation),
+        "evaluation": asdict(exp.evaluation),
         "seed": seed_list[0], "seeds": list(seed_list),
         "frame_seeds": [f.spec.seed for f in frames], "scenes": [f.spec.name for f in frames],
         "tasks": {"expected": [f.key for f in frames], "finished": finished,
@@ -334,13 +334,6 @@ def _run(exps: dict[int, Experiment], seed_list, run_dir: Path, source, workers,
     if failures:
         raise RunFailed(_failure_text(failures, len(frames), run_dir, stopped_early))
     return run_dir
-
-
-def _plain(obj) -> dict:
-    """A dataclass or namespace as a plain dict (for the manifest)."""
-    from dataclasses import asdict, is_dataclass
-
-    return asdict(obj) if is_dataclass(obj) else dict(vars(obj))
 
 
 def _all_alike(failures: list[dict], completed: int, total: int) -> bool:

@@ -258,7 +258,7 @@ def _photograph_figures(methods=(1.0, 2.0, 4.0, "variable"), K: float = 13.8) ->
 def corners_task(job: TaskJob) -> dict:
     """One frame of a corner experiment: Foerstner corners per square metre of visible
     ground, per range band."""
-    from harness.pipeline import method_call
+    from harness.pipeline import method_scale
     from rangescale import detect_corners
 
     exp = job.experiment
@@ -271,18 +271,7 @@ def corners_task(job: TaskJob) -> dict:
     masks = _band_masks(r_gt, ev.range_bands)
     rows, figures = [], {}
     for m in exp.methods:
-        _fn, params = method_call(m, exp.pipeline)
-        if m.sigma == "variable":
-            from rangescale import scale_from_range
-
-            sigma = scale_from_range(range_m, scale_constant(frame, exp.pipeline),
-                                     bank=exp.pipeline.bank).sigma
-        elif m.sigma == "lindeberg":
-            from rangescale import lindeberg_scale
-
-            sigma = lindeberg_scale(frame.left, bank=exp.pipeline.bank)
-        else:
-            sigma = float(params["sigma"])
+        sigma = method_scale(frame, m, exp.pipeline, range_m)
         corners = detect_corners(frame.left, sigma, bank=exp.pipeline.bank, q_min=ev.q_min)
         xs, ys = corners.xy[:, 0], corners.xy[:, 1]
         cr = r_gt[ys, xs] if len(corners) else np.zeros(0)
