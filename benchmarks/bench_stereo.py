@@ -7,7 +7,8 @@ raised patch that occludes; exact ground truth, Gaussian sensor noise), searched
 Each pair also shows the full-resolution window alone (``coarse_windows=()``) and ends
 with a line that checks the targets: on the rendered pair time <= 1.5x SGBM and bad-2 /
 coverage at least those of the full-resolution window alone; on a photo pair coverage
->= SGBM's with bad-2 <= StereoBM's.
+>= SGBM's with bad-2 <= StereoBM's, and how that coverage margin spreads over ten draws
+of the noise.
 """
 
 from __future__ import annotations
@@ -24,6 +25,8 @@ from rangescale import stereo_match, stereo_metrics
 #: Photo pairs (background, patch, seed); seeds outside the 1000-1999 tuning set.
 PHOTO_PAIRS = (("camera", "astronaut", 0), ("coffee", "chelsea", 1),
                ("astronaut", "rocket", 2))
+#: Noise draws over which each photo pair's coverage margin over SGBM is summarised.
+NOISE_SEEDS = tuple(range(10))
 
 
 def _photo_pair(background: str, foreground: str, seed: int):
@@ -36,13 +39,17 @@ def _photo_pair(background: str, foreground: str, seed: int):
     return photo_pair(background, foreground, seed=seed)
 
 
+def _sgbm(n_disp: int):
+    return cv2.StereoSGBM_create(0, n_disp, 5, P1=8 * 25, P2=32 * 25, disp12MaxDiff=1,
+                                 uniquenessRatio=10, speckleWindowSize=100, speckleRange=2)
+
+
 def _compare(title: str, left, right, gt, gv, n_disp: int, *, gamma: float = 1.0,
              repeat: int = 5) -> dict:
     u8l = (np.clip(left, 0, 1) ** (1 / gamma) * 255).astype(np.uint8)
     u8r = (np.clip(right, 0, 1) ** (1 / gamma) * 255).astype(np.uint8)
     bm = cv2.StereoBM_create(numDisparities=n_disp, blockSize=7)
-    sgbm = cv2.StereoSGBM_create(0, n_disp, 5, P1=8 * 25, P2=32 * 25, disp12MaxDiff=1,
-                                 uniquenessRatio=10, speckleWindowSize=100, speckleRange=2)
+    sgbm = _sgbm(n_disp)
 
     def cv_disp(matcher):
         d = matcher.compute(u8l, u8r).astype(np.float32) / 16.0
@@ -96,3 +103,18 @@ def main() -> None:
         print(f"  target: coverage {o.coverage:.3f} >= SGBM {sg.coverage:.3f} and bad-2 "
               f"{o.bad2:.4f} <= BM {bm.bad2:.4f}: "
               f"{_verdict(o.coverage >= sg.coverage and o.bad2 <= bm.bad2)}")
+        # One noise draw decides little when the margin is a fraction of a percent.
+        margins = np.array([_coverage_margin(background, foreground, s)
+                            for s in NOISE_SEEDS])
+        print(f"  coverage - SGBM's over noise seeds {NOISE_SEEDS[0]}-{NOISE_SEEDS[-1]}: "
+              f"min {margins.min():+.4f}, median {np.median(margins):+.4f}, max "
+              f"{margins.max():+.4f}; at least SGBM's on {int((margins >= 0).sum())} of "
+              f"{margins.size}")
+
+
+def _coverage_margin(background: str, foreground: str, seed: int) -> float:
+    left, right, gt, visible = _photo_pair(background, foreground, seed)
+    u8l, u8r = ((np.clip(a, 0, 1) * 255).astype(np.uint8) for a in (left, right))
+    d = _sgbm(64).compute(u8l, u8r).astype(np.float32) / 16.0
+    sgbm = stereo_metrics(np.where(d > 0, d, np.nan), gt, visible).coverage
+    return stereo_metrics(stereo_match(left, right, 64).values, gt, visible).coverage - sgbm

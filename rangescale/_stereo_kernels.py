@@ -325,3 +325,39 @@ def shifted_ssd(L, R, disp, where, win):  # pragma: no cover - compiled
                 n += xb - xa
             out[i, x] = s / n
     return out
+
+
+@numba.njit(cache=True, nogil=True)
+def slope_blocks(values, valid, block):  # pragma: no cover - compiled
+    """Per ``block x block`` tile, the count and the sum of the same-surface central
+    differences ``(d(x + 1) - d(x - 1)) / 2`` along rows and down columns: a difference
+    counts where the three pixels are valid and each step is below 1 px.
+
+    Returns
+    -------
+    n_u, s_u, n_v, s_v : (ceil(H / block), ceil(W / block)) ndarray of float64
+    """
+    h, w = values.shape
+    bh, bw = (h + block - 1) // block, (w + block - 1) // block
+    n_u = np.zeros((bh, bw))
+    s_u = np.zeros((bh, bw))
+    n_v = np.zeros((bh, bw))
+    s_v = np.zeros((bh, bw))
+    for i in range(h):
+        bi = i // block
+        for x in range(w):
+            if not valid[i, x]:
+                continue
+            d = values[i, x]
+            bx = x // block
+            if 0 < x < w - 1 and valid[i, x - 1] and valid[i, x + 1]:
+                a, b = values[i, x - 1], values[i, x + 1]
+                if abs(b - d) < 1 and abs(d - a) < 1:
+                    n_u[bi, bx] += 1.0
+                    s_u[bi, bx] += (b - a) / 2
+            if 0 < i < h - 1 and valid[i - 1, x] and valid[i + 1, x]:
+                a, b = values[i - 1, x], values[i + 1, x]
+                if abs(b - d) < 1 and abs(d - a) < 1:
+                    n_v[bi, bx] += 1.0
+                    s_v[bi, bx] += (b - a) / 2
+    return n_u, s_u, n_v, s_v

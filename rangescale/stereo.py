@@ -153,6 +153,20 @@ _COARSE_FAR_FRACTION = 0.3
 #: Blobs of fewer than this many full-resolution winners within 1 px of each other are
 #: noise (random winners of weak texture), not surfaces, for the coarse guard.
 _GUARD_SPECKLE = 200
+#: A coarse winner is refused where the slant of the surface, with its texture off the
+#: window's centre, biases it by more than this many px ...
+_COARSE_BIAS = 0.5
+#: ... or where its window reaches past the image border and the disparity changes by
+#: more than this many px across the window's half-width.
+_COARSE_BORDER_SLANT = 1.0
+#: The slopes are measured over this many coarse windows' width, from at least
+#: ``_SLOPE_MIN_COUNT`` same-surface differences (else taken as 0: nothing to go on).
+#: These three were chosen on development data by ``scripts/tune_stereo.py`` (record
+#: in ``harness/tuning/stereo``).
+_SLOPE_WINDOWS = 8
+_SLOPE_MIN_COUNT = 30
+#: Tile side of the slope sums (px).
+_SLOPE_BLOCK = 4
 
 
 @dataclass(frozen=True)
@@ -262,8 +276,21 @@ def stereo_match(left: ArrayLike, right: ArrayLike, max_disparity: int, *, windo
     winner is consistent in both images, and only this test sees that nothing matches
     there); never where the full-resolution window carries less LoG energy than 0.3 of
     the noise's (an exactly flat or saturated patch, where nothing is measured), nor
-    where it leaves the right image. ``Disparity.source`` says which
-    matching gave each value; ``reasons`` are those of the full-resolution one.
+    where it leaves the right image.
+
+    A window's winner is, to first order, the disparity of its texture's centroid
+    (weighted by the squared horizontal LoG gradient, which is what the SSD curvature
+    sums), not of its centre: on a surface whose disparity changes by ``(gu, gv)`` px
+    per px, a window whose texture lies ``(mu, mv)`` px off-centre is off by
+    ``gu mu + gv mv``. The slopes are the mean central differences of the valid
+    disparities (neighbours within 1 px of each other, so not across a step) over eight
+    coarse windows' width. A coarse winner is refused where that predicted bias exceeds
+    0.5 px (the far ground near the horizon, whose texture fades with range while its
+    disparity falls 0.1-0.2 px per row), and where its window reaches past the image
+    border on a surface whose disparity changes by more than 1 px across the window's
+    half-width (the repeated border rows pose as a fronto-parallel surface there).
+    ``Disparity.source`` says which matching gave each value; ``reasons`` are those of
+    the full-resolution one.
 
     The 3x3 smoothing is a mean over the valid neighbours whose disparity is within 1 px
     of the centre's: it averages the subpixel noise, which is what the scale map ``K / R``
@@ -397,9 +424,81 @@ def _coarse_fill(lf, rf, L, R, win, noise, d_lo, d_hi, windows, log_sigma, lr_to
         # nearer surface, consistent in both images, and only the fine window shows
         # that nothing there matches it.
         ok &= _kernels.shifted_ssd(L, R, d, ok, win) <= match_floor
+        if ok.any():  # the slopes of what is valid so far, earlier coarse fills included
+            ok &= ~_slant_biased(_Slopes(disp, valid), Lh, cw, ok)
         np.copyto(disp, d, where=ok)
         valid |= ok
         source[ok] = tier
+
+
+class _Slopes:
+    """Means of the disparity's same-surface central differences over boxes of tiles
+    (see :func:`stereo_match`, Notes).
+
+    A difference ``(d(u + 1) - d(u - 1)) / 2`` (and the same down a column) counts where
+    all three pixels are valid and each step is below 1 px (one surface). The sums are
+    kept per ``_SLOPE_BLOCK``-pixel tile: the slopes are wanted over boxes of 100-200 px,
+    where a few pixels more or less at the edge do not matter.
+    """
+
+    def __init__(self, values: NDArray[np.float32], valid: NDArray[np.bool_]) -> None:
+        self.tiles = _kernels.slope_blocks(values, valid, _SLOPE_BLOCK)
+
+    def over(self, size: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Per tile, the slopes ``(gu, gv)`` (disparity change per px along a row, down a
+        column) over the tiles up to ``ceil((size // 2) / _SLOPE_BLOCK)`` away (cut at
+        the border); 0 where fewer than ``_SLOPE_MIN_COUNT`` differences fall there.
+
+        Returns
+        -------
+        gu, gv : (ceil(H / _SLOPE_BLOCK), ceil(W / _SLOPE_BLOCK)) ndarray of float64
+        """
+        k = 2 * -(-(size // 2) // _SLOPE_BLOCK) + 1
+        n_u, s_u, n_v, s_v = (cv2.boxFilter(t, cv2.CV_64F, (k, k), normalize=False,
+                                            borderType=cv2.BORDER_CONSTANT)
+                              for t in self.tiles)
+        return tuple(np.where(n >= _SLOPE_MIN_COUNT, t / np.maximum(n, 1), 0.0)
+                     for n, t in ((n_u, s_u), (n_v, s_v)))
+
+
+def _slant_biased(slopes: _Slopes, Lh: NDArray[np.float32], cw: int,
+                  candidates: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """The ``candidates`` (full-resolution pixels) whose half-resolution ``cw`` window a
+    slanted surface biases (see :func:`stereo_match`, Notes)."""
+    h, w = candidates.shape
+    iy, ix = np.nonzero(candidates)
+    gu, gv = (g[iy // _SLOPE_BLOCK, ix // _SLOPE_BLOCK]
+              for g in slopes.over(_SLOPE_WINDOWS * cw + 1))
+    mu, mv = (2 * m[iy // 2, ix // 2] for m in _texture_offsets(Lh, cw))
+    biased = np.abs(gu * mu + gv * mv) > _COARSE_BIAS
+    # The window's half-width is about cw full-resolution px.
+    border = (iy < cw) | (iy >= h - cw) | (ix < cw) | (ix >= w - cw)
+    biased |= border & ((np.abs(gu) + np.abs(gv)) * cw > _COARSE_BORDER_SLANT)
+    out = np.zeros((h, w), np.bool_)
+    out[iy[biased], ix[biased]] = True
+    return out
+
+
+def _texture_offsets(image: NDArray[np.float32], win: int
+                     ) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+    """Per pixel, the offset ``(mu, mv)`` from the centre of its ``win x win`` window of
+    the window's centroid weighted by the squared horizontal gradient of ``image``, both
+    (H, W) float32. The border is repeated, as in the cost scan, and a repeated pixel
+    counts at the position of the pixel it repeats."""
+    gx = cv2.Sobel(image, cv2.CV_32F, 1, 0, ksize=1, scale=0.5,
+                   borderType=cv2.BORDER_REPLICATE)
+    weight = gx * gx
+    hh, wh = image.shape
+    v, u = np.mgrid[0:hh, 0:wh].astype(np.float32)
+
+    def box(a):
+        return cv2.boxFilter(a, cv2.CV_32F, (win, win), normalize=False,
+                             borderType=cv2.BORDER_REPLICATE)
+
+    total = box(weight)
+    some = total > 0  # no texture at all: no offset
+    scale = np.where(some, 1 / np.where(some, total, 1), 0)
+    return (box(weight * u) * scale - u) * some, (box(weight * v) * scale - v) * some
 
 
 def _upsample2(a: NDArray, h: int, w: int) -> NDArray:

@@ -53,6 +53,33 @@ def layered_pair(seed=0, h=240, w=320, plane=(12.0, 0.03), box=(60, 150, 80, 160
     return left.astype(np.float32), right.astype(np.float32), disparity, visible
 
 
+def ground_pair(seed=0, h=200, w=260, *, a=2.0, gv=0.2, fade=(30, 70), noise=0.01):
+    """Ground seen towards the horizon: disparity ``a + gv v`` (it falls towards the top
+    row, as on a ground plane), and a texture whose contrast is zero above row
+    ``fade[0]`` and full below ``fade[1]`` (far ground, detail lost with range).
+
+    Returns left, right and the left disparity (every left pixel is seen by the right
+    camera where ``u - d >= 0``).
+    """
+    rng = np.random.default_rng(seed)
+    pad = 80
+    tex = cv2.GaussianBlur(rng.random((h, w + pad)).astype(np.float32), (0, 0), 1.0)
+    tex = (tex - tex.mean()) / tex.std()
+    v, u = np.mgrid[0:h, 0:w].astype(np.float32)
+    contrast = np.clip((v - fade[0]) / (fade[1] - fade[0]), 0, 1)
+    d = a + gv * v
+
+    def render(u_left):
+        s = cv2.remap(tex, u_left + pad // 2, v, cv2.INTER_CUBIC, borderMode=cv2.BORDER_REFLECT)
+        return 0.5 + 0.12 * contrast * s
+
+    # The disparity depends on the row only: right pixel x shows left column x + d.
+    left, right = render(u), render(u + d)
+    left = np.clip(left + rng.normal(0, noise, left.shape), 0, 1).astype(np.float32)
+    right = np.clip(right + rng.normal(0, noise, right.shape), 0, 1).astype(np.float32)
+    return left, right, d.astype(np.float64)
+
+
 # --- photographs warped by a known disparity field ----------------------------------------
 
 PHOTOS = ("camera", "astronaut", "coffee", "rocket", "chelsea", "brick", "grass")

@@ -5,12 +5,12 @@ import sys
 import cv2
 import numpy as np
 import pytest
-from stereo_pairs import layered_pair
+from stereo_pairs import ground_pair, layered_pair
 
 from rangescale import PinholeCamera, StereoRig, disparity_from_range, range_from_disparity
 from rangescale import _stereo_kernels as _kernels
 from rangescale.holes import fill_holes
-from rangescale.stereo import _match, stereo_match, stereo_metrics
+from rangescale.stereo import _match, _Slopes, _texture_offsets, stereo_match, stereo_metrics
 
 MAX_D = 64
 
@@ -222,3 +222,100 @@ def test_shifted_window_ssd_agrees_with_numpy_interpolation():
         shifted = np.stack([np.interp(xs - d[i, x], cols, R[r]) for r in rows])
         want = np.mean((L[rows.start:rows.stop, xs] - shifted) ** 2)
         assert got[i, x] == pytest.approx(want, rel=1e-5)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_coarse_fill_refuses_a_steep_slant_whose_texture_fades(seed):
+    # Far ground: disparity falls 0.2 px per row towards the top, where the texture
+    # fades out. A coarse window there takes the disparity of the textured rows below
+    # its centre (off by 2-4 px): the slant test must refuse it, not the fine stage.
+    left, right, gt = ground_pair(seed)
+    res = stereo_match(left, right, MAX_D)
+    coarse = res.source >= 1
+    assert (np.abs(res.values[coarse] - gt[coarse]) <= 2).all()
+    assert (res.source == 0).sum() > 30_000  # the textured ground is matched
+
+
+@pytest.mark.parametrize("gv", [0.0, 0.02])
+def test_coarse_fill_keeps_a_gentle_slant_whose_texture_fades(gv):
+    # The same fade on a nearly fronto-parallel surface (a wall, the photo pairs'
+    # planes): the texture's offset hardly biases the window, and it is filled.
+    left, right, gt = ground_pair(0, a=10.0, gv=gv)
+    res = stereo_match(left, right, MAX_D)
+    coarse = res.source >= 1
+    assert coarse.sum() > 1000
+    assert (np.abs(res.values[coarse] - gt[coarse]) <= 1).all()
+
+
+def test_slopes_of_a_plane_and_not_across_a_step():
+    h, w = 60, 80
+    v, u = np.mgrid[0:h, 0:w].astype(np.float32)
+    plane = (5 + 0.3 * u - 0.15 * v).astype(np.float32)
+    valid = np.ones((h, w), bool)
+    gu, gv = _Slopes(plane, valid).over(21)
+    assert gu.shape == (15, 20)  # one per 4 px tile
+    np.testing.assert_allclose(gu, 0.3, atol=1e-5)
+    np.testing.assert_allclose(gv, -0.15, atol=1e-5)
+    # A 20 px step down the middle: the differences across it do not count.
+    stepped = plane + np.where(u >= 40, 20, 0).astype(np.float32)
+    gu, gv = _Slopes(stepped, valid).over(21)
+    np.testing.assert_allclose(gu, 0.3, atol=1e-5)
+    # Invalid (NaN) pixels and too few differences give 0, not NaN.
+    sparse = np.zeros((h, w), bool)
+    sparse[10, 10:14] = True
+    gu, gv = _Slopes(np.where(sparse, plane, np.nan), sparse).over(21)
+    assert (gu == 0).all() and (gv == 0).all()
+    # The box: ceil(13 / 4) = 4 tiles either side for size 27. A lone patch of slope
+    # 0.5 in tile columns 9-10 (48 differences) is seen whole from column 13, not at
+    # all from column 15.
+    patch = np.zeros((h, w), bool)
+    patch[28:36, 36:44] = True
+    ramp = np.where(patch, 0.5 * u, np.nan).astype(np.float32)
+    gu, _ = _Slopes(ramp, patch).over(27)
+    assert gu[8, 13] == pytest.approx(0.5) and gu[8, 15] == 0 and gu[3, 13] == 0
+
+
+def test_slope_tiles_agree_with_numpy():
+    rng = np.random.default_rng(2)
+    values = np.cumsum(rng.normal(0, 0.4, (37, 45)), axis=1).astype(np.float32)
+    valid = rng.random(values.shape) < 0.8
+    n_u, s_u, n_v, s_v = _kernels.slope_blocks(values, valid, 4)
+    for axis, (n, s) in ((1, (n_u, s_u)), (0, (n_v, s_v))):
+        a = np.moveaxis(values, axis, -1)
+        m = np.moveaxis(valid, axis, -1)
+        same = np.zeros(a.shape, bool)
+        same[..., 1:-1] = (m[..., :-2] & m[..., 1:-1] & m[..., 2:]
+                           & (np.abs(a[..., 2:] - a[..., 1:-1]) < 1)
+                           & (np.abs(a[..., 1:-1] - a[..., :-2]) < 1))
+        diff = np.zeros(a.shape)
+        diff[..., 1:-1] = (a[..., 2:].astype(np.float64) - a[..., :-2]) / 2
+        same, diff = np.moveaxis(same, -1, axis), np.moveaxis(diff, -1, axis)
+        for bi in range(n.shape[0]):
+            for bj in range(n.shape[1]):
+                tile = (slice(4 * bi, 4 * bi + 4), slice(4 * bj, 4 * bj + 4))
+                assert n[bi, bj] == same[tile].sum()
+                # The kernel takes the differences in float32.
+                assert s[bi, bj] == pytest.approx(np.where(same, diff, 0)[tile].sum(),
+                                                  abs=1e-5)
+
+
+def test_texture_offsets_agree_with_a_direct_sum():
+    rng = np.random.default_rng(4)
+    image = rng.normal(size=(23, 31)).astype(np.float32)
+    image[8:, :] *= 0.05  # texture mostly in the top rows: windows lower down lean up
+    mu, mv = _texture_offsets(image, 7)
+    padded = np.pad(image, 1, mode="edge")
+    gx = (padded[1:-1, 2:] - padded[1:-1, :-2]) / 2
+    weight = gx.astype(np.float64) ** 2
+    h, w = image.shape
+    for i in range(h):
+        for x in range(w):
+            # The border repeated: a pixel outside stands at its nearest inside one.
+            rows = np.clip(np.arange(i - 3, i + 4), 0, h - 1)
+            cols = np.clip(np.arange(x - 3, x + 4), 0, w - 1)
+            wt = weight[np.ix_(rows, cols)]
+            assert mv[i, x] == pytest.approx((wt * rows[:, None]).sum() / wt.sum() - i,
+                                             abs=1e-3)
+            assert mu[i, x] == pytest.approx((wt * cols[None, :]).sum() / wt.sum() - x,
+                                             abs=1e-3)
+    assert mv[9, 15] < -2  # rows 6 and 7 carry the texture: its centroid sits above
