@@ -141,10 +141,10 @@ def wta_rows(L, Rp, d_lo, d_hi, win, bits, i0, i1, best_l, best_r, s_minus,
 
 
 @numba.njit(cache=True, nogil=True)
-def far_counts(winners, win, step, stride):  # pragma: no cover - compiled
-    """Per pixel, over its ``win x win`` window (cut at the image border; every
-    ``stride``-th row and column of it, centred): how many winners there are
-    (``winners >= 0``) and how many of them differ from the centre's by more than
+def far_counts(winners, win, step, stride, where):  # pragma: no cover - compiled
+    """Per pixel where ``where`` holds, over its ``win x win`` window (cut at the image
+    border; every ``stride``-th row and column of it, centred): how many winners there
+    are (``winners >= 0``) and how many of them differ from the centre's by more than
     ``step``.
 
     Parameters
@@ -157,34 +157,33 @@ def far_counts(winners, win, step, stride):  # pragma: no cover - compiled
         Largest difference that is not a depth step.
     stride : int
         Sampling step inside the window (1: every pixel).
+    where : (H, W) bool
+        The pixels to count at; elsewhere both counts are 0.
 
     Returns
     -------
     n, far : (H, W) int32
     """
     h, w = winners.shape
-    half = win // 2
+    reach = (win // 2 // stride) * stride
     n = np.zeros((h, w), np.int32)
     far = np.zeros((h, w), np.int32)
     for y in range(h):
-        centre = winners[y]
-        ny, fy = n[y], far[y]
-        for dy in range(-(half // stride) * stride, half + 1, stride):
-            yy = y + dy
-            if yy < 0 or yy >= h:
+        for x in range(w):
+            if not where[y, x]:
                 continue
-            row = winners[yy]
-            for dx in range(-(half // stride) * stride, half + 1, stride):
-                # Columns x with x + dx inside the image, as slices that start at 0.
-                x0, x1 = max(0, -dx), min(w, w - dx)
-                if x1 <= x0:
+            c = winners[y, x]
+            nn = ff = 0
+            for yy in range(y - reach, y + reach + 1, stride):
+                if yy < 0 or yy >= h:
                     continue
-                c, nb = centre[x0:x1], row[x0 + dx:x1 + dx]
-                nn, ff = ny[x0:x1], fy[x0:x1]
-                for x in range(x1 - x0):
-                    has = nb[x] >= 0
-                    nn[x] += has
-                    ff[x] += has and abs(nb[x] - c[x]) > step
+                row = winners[yy]
+                for xx in range(x - reach, x + reach + 1, stride):
+                    if 0 <= xx < w and row[xx] >= 0:
+                        nn += 1
+                        ff += abs(row[xx] - c) > step
+            n[y, x] = nn
+            far[y, x] = ff
     return n, far
 
 

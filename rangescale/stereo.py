@@ -403,12 +403,14 @@ def _coarse_fill(lf, rf, L, R, win, noise, d_lo, d_hi, windows, log_sigma, lr_to
     g_hi_src = np.where(guard, best_d, -(1 << 20)).astype(np.float32)
     g_lo_src = np.where(guard, best_d, 1 << 20).astype(np.float32)
     for tier, cw in enumerate(windows, start=1):
-        if cw > min(hh, wh):
+        open_h = _any2(allowed & ~valid, hh, wh)  # half-resolution pixels still to fill
+        if cw > min(hh, wh) or not open_h.any():
             continue
         m = _match(Lh, Rh, c_lo, c_hi, cw, lr_tolerance / 2)
         tex = m.found & (m.energy > max(noise_floor, 1e-6 * float(np.mean(m.energy))))
+        # Counted only where a pixel below may still be filled.
         n, far = _kernels.far_counts(np.where(tex, m.best_d, -1).astype(np.int32), cw,
-                                     discontinuity / 2, 2)
+                                     discontinuity / 2, 2, open_h)
         ok_h = m.ok & m.lr_ok & tex & ~m.margin & (far <= _COARSE_FAR_FRACTION * n)
         # Back to full resolution: pixel (i, j) of the pair is (i // 2, j // 2) here.
         d = _upsample2(2 * m.disp, h, w)
@@ -499,6 +501,16 @@ def _texture_offsets(image: NDArray[np.float32], win: int
     some = total > 0  # no texture at all: no offset
     scale = np.where(some, 1 / np.where(some, total, 1), 0)
     return (box(weight * u) * scale - u) * some, (box(weight * v) * scale - v) * some
+
+
+def _any2(mask: NDArray[np.bool_], hh: int, wh: int) -> NDArray[np.bool_]:
+    """The (hh, wh) mask of the 2 x 2 blocks of ``mask`` (H, W) that hold a True pixel
+    (the inverse of :func:`_upsample2`'s mapping; a last odd row or column is a block of
+    its own)."""
+    h, w = mask.shape
+    padded = np.zeros((2 * hh, 2 * wh), np.bool_)
+    padded[:h, :w] = mask
+    return padded.reshape(hh, 2, wh, 2).any(axis=(1, 3))
 
 
 def _upsample2(a: NDArray, h: int, w: int) -> NDArray:

@@ -319,3 +319,22 @@ def test_texture_offsets_agree_with_a_direct_sum():
             assert mu[i, x] == pytest.approx((wt * cols[None, :]).sum() / wt.sum() - x,
                                              abs=1e-3)
     assert mv[9, 15] < -2  # rows 6 and 7 carry the texture: its centroid sits above
+
+
+def test_far_counts_agree_with_a_direct_count():
+    rng = np.random.default_rng(7)
+    winners = rng.integers(-1, 12, (19, 23)).astype(np.int32)
+    where = rng.random(winners.shape) < 0.5
+    n, far = _kernels.far_counts(winners, 7, 2.5, 2, where)
+    h, w = winners.shape
+    for y in range(h):
+        for x in range(w):
+            if not where[y, x]:
+                assert n[y, x] == far[y, x] == 0
+                continue
+            rows = [r for r in range(y - 2, y + 3, 2) if 0 <= r < h]
+            cols = [c for c in range(x - 2, x + 3, 2) if 0 <= c < w]
+            seen = winners[np.ix_(rows, cols)]
+            seen = seen[seen >= 0]
+            assert n[y, x] == seen.size
+            assert far[y, x] == np.count_nonzero(np.abs(seen - winners[y, x]) > 2.5)
