@@ -159,11 +159,12 @@ _COARSE_BIAS = 0.5
 #: ... or where its window reaches past the image border and the disparity changes by
 #: more than this many px across the window's half-width.
 _COARSE_BORDER_SLANT = 1.0
-#: The slopes are measured over this many coarse windows' width, from at least
-#: ``_SLOPE_MIN_COUNT`` same-surface differences (else taken as 0: nothing to go on).
-#: These three were chosen on development data by ``scripts/tune_stereo.py`` (record
-#: in ``harness/tuning/stereo``).
+#: The slopes are measured over a box this many half-resolution window sides wide, in
+#: full-resolution px (8: four coarse windows wide).
+#: ``_COARSE_BIAS``, ``_COARSE_BORDER_SLANT`` and ``_SLOPE_WINDOWS`` were chosen on
+#: development data by ``scripts/tune_stereo.py`` (record in ``harness/tuning/stereo``).
 _SLOPE_WINDOWS = 8
+#: Fewer same-surface differences than this in the box: the slope is taken as 0.
 _SLOPE_MIN_COUNT = 30
 #: Tile side of the slope sums (px).
 _SLOPE_BLOCK = 4
@@ -281,14 +282,16 @@ def stereo_match(left: ArrayLike, right: ArrayLike, max_disparity: int, *, windo
     A window's winner is, to first order, the disparity of its texture's centroid
     (weighted by the squared horizontal LoG gradient, which is what the SSD curvature
     sums), not of its centre: on a surface whose disparity changes by ``(gu, gv)`` px
-    per px, a window whose texture lies ``(mu, mv)`` px off-centre is off by
-    ``gu mu + gv mv``. The slopes are the mean central differences of the valid
-    disparities (neighbours within 1 px of each other, so not across a step) over eight
-    coarse windows' width. A coarse winner is refused where that predicted bias exceeds
-    0.5 px (the far ground near the horizon, whose texture fades with range while its
-    disparity falls 0.1-0.2 px per row), and where its window reaches past the image
-    border on a surface whose disparity changes by more than 1 px across the window's
-    half-width (the repeated border rows pose as a fronto-parallel surface there).
+    per px, a window whose texture lies ``(mu, mv)`` full-resolution px off its centre
+    is off by ``gu mu + gv mv``. The slopes are the mean central differences of the valid
+    disparities (neighbours within 1 px of each other, so not across a step) over a
+    box four coarse windows wide (summed per 4 px tile; taken as 0, and the test so
+    off, where fewer than 30 differences fall in it). A coarse winner is refused where
+    that predicted bias exceeds 0.5 px (the far ground near the horizon, whose texture
+    fades with range while its disparity falls 0.1-0.2 px per row), and where its window
+    reaches past the image border on a surface whose disparity changes by more than 1 px
+    across the window's half-width (the repeated border rows pose as a fronto-parallel
+    surface there).
     ``Disparity.source`` says which matching gave each value; ``reasons`` are those of
     the full-resolution one.
 
@@ -468,33 +471,47 @@ def _slant_biased(slopes: _Slopes, Lh: NDArray[np.float32], cw: int,
     """The ``candidates`` (full-resolution pixels) whose half-resolution ``cw`` window a
     slanted surface biases (see :func:`stereo_match`, Notes)."""
     h, w = candidates.shape
+    hh, wh = Lh.shape
     iy, ix = np.nonzero(candidates)
-    gu, gv = (g[iy // _SLOPE_BLOCK, ix // _SLOPE_BLOCK]
-              for g in slopes.over(_SLOPE_WINDOWS * cw + 1))
-    mu, mv = (2 * m[iy // 2, ix // 2] for m in _texture_offsets(Lh, cw))
+    gu, gv = _slopes_at(slopes, iy, ix, cw)
+    # Offsets from the window's centre, in full-resolution px. (The pixel itself is up
+    # to 1 px off that centre; counting that too gave 2,672 wrong pixels on the six
+    # development frames against 2,662 without.)
+    mu_h, mv_h = _texture_offsets(Lh, cw)
+    yh, xh = iy // 2, ix // 2
+    mu, mv = 2 * mu_h[yh, xh], 2 * mv_h[yh, xh]
     biased = np.abs(gu * mu + gv * mv) > _COARSE_BIAS
-    # The window's half-width is about cw full-resolution px.
-    border = (iy < cw) | (iy >= h - cw) | (ix < cw) | (ix >= w - cw)
+    r = cw // 2  # the window's half-width: r half-resolution, about cw full-resolution px
+    border = (yh < r) | (yh >= hh - r) | (xh < r) | (xh >= wh - r)
     biased |= border & ((np.abs(gu) + np.abs(gv)) * cw > _COARSE_BORDER_SLANT)
     out = np.zeros((h, w), np.bool_)
     out[iy[biased], ix[biased]] = True
     return out
 
 
+def _slopes_at(slopes: _Slopes, iy: NDArray[np.intp], ix: NDArray[np.intp], cw: int
+               ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The slopes ``(gu, gv)`` at full-resolution pixels ``(iy, ix)`` over the box that
+    goes with the half-resolution window side ``cw``."""
+    return tuple(g[iy // _SLOPE_BLOCK, ix // _SLOPE_BLOCK]
+                 for g in slopes.over(_SLOPE_WINDOWS * cw + 1))
+
+
 def _texture_offsets(image: NDArray[np.float32], win: int
-                     ) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+                     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Per pixel, the offset ``(mu, mv)`` from the centre of its ``win x win`` window of
     the window's centroid weighted by the squared horizontal gradient of ``image``, both
-    (H, W) float32. The border is repeated, as in the cost scan, and a repeated pixel
+    (H, W) float64. The border is repeated, as in the cost scan, and a repeated pixel
     counts at the position of the pixel it repeats."""
-    gx = cv2.Sobel(image, cv2.CV_32F, 1, 0, ksize=1, scale=0.5,
+    # float64: the squared gradients of a very dim image underflow float32.
+    gx = cv2.Sobel(image, cv2.CV_64F, 1, 0, ksize=1, scale=0.5,
                    borderType=cv2.BORDER_REPLICATE)
     weight = gx * gx
     hh, wh = image.shape
-    v, u = np.mgrid[0:hh, 0:wh].astype(np.float32)
+    v, u = np.mgrid[0:hh, 0:wh].astype(np.float64)
 
     def box(a):
-        return cv2.boxFilter(a, cv2.CV_32F, (win, win), normalize=False,
+        return cv2.boxFilter(a, cv2.CV_64F, (win, win), normalize=False,
                              borderType=cv2.BORDER_REPLICATE)
 
     total = box(weight)

@@ -53,10 +53,12 @@ def layered_pair(seed=0, h=240, w=320, plane=(12.0, 0.03), box=(60, 150, 80, 160
     return left.astype(np.float32), right.astype(np.float32), disparity, visible
 
 
-def ground_pair(seed=0, h=200, w=260, *, a=2.0, gv=0.2, fade=(30, 70), noise=0.01):
+def ground_pair(seed=0, h=200, w=260, *, a=2.0, gv=0.2, fade=(30, 70), gap=None,
+                noise=0.01):
     """Ground seen towards the horizon: disparity ``a + gv v`` (it falls towards the top
     row, as on a ground plane), and a texture whose contrast is zero above row
-    ``fade[0]`` and full below ``fade[1]`` (far ground, detail lost with range).
+    ``fade[0]`` and full below ``fade[1]`` (far ground, detail lost with range), and
+    zero in the rows ``gap = (r0, r1)`` when given (a textureless band).
 
     Returns left, right and the left disparity (every left pixel is seen by the right
     camera where ``u - d >= 0``).
@@ -67,6 +69,8 @@ def ground_pair(seed=0, h=200, w=260, *, a=2.0, gv=0.2, fade=(30, 70), noise=0.0
     tex = (tex - tex.mean()) / tex.std()
     v, u = np.mgrid[0:h, 0:w].astype(np.float32)
     contrast = np.clip((v - fade[0]) / (fade[1] - fade[0]), 0, 1)
+    if gap is not None:
+        contrast[gap[0]:gap[1]] = 0
     d = a + gv * v
 
     def render(u_left):

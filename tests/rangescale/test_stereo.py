@@ -10,7 +10,17 @@ from stereo_pairs import ground_pair, layered_pair
 from rangescale import PinholeCamera, StereoRig, disparity_from_range, range_from_disparity
 from rangescale import _stereo_kernels as _kernels
 from rangescale.holes import fill_holes
-from rangescale.stereo import _match, _Slopes, _texture_offsets, stereo_match, stereo_metrics
+from rangescale.stereo import (
+    _any2,
+    _match,
+    _slant_biased,
+    _Slopes,
+    _slopes_at,
+    _texture_offsets,
+    _upsample2,
+    stereo_match,
+    stereo_metrics,
+)
 
 MAX_D = 64
 
@@ -228,11 +238,15 @@ def test_shifted_window_ssd_agrees_with_numpy_interpolation():
 def test_coarse_fill_refuses_a_steep_slant_whose_texture_fades(seed):
     # Far ground: disparity falls 0.2 px per row towards the top, where the texture
     # fades out. A coarse window there takes the disparity of the textured rows below
-    # its centre (off by 2-4 px): the slant test must refuse it, not the fine stage.
-    left, right, gt = ground_pair(seed)
+    # its centre (off by 2-4 px; before the slant test 760 of 1,455 fills were). Beside
+    # it, a textureless band in the middle, where the texture above and below balance:
+    # filled, to within 1 px.
+    left, right, gt = ground_pair(seed, gv=0.1, gap=(135, 145))
     res = stereo_match(left, right, MAX_D)
     coarse = res.source >= 1
-    assert (np.abs(res.values[coarse] - gt[coarse]) <= 2).all()
+    assert (np.abs(res.values[coarse] - gt[coarse]) <= 1).all()
+    assert coarse[135:145].sum() > 300
+    assert not coarse[:100].any()  # the fading far ground
     assert (res.source == 0).sum() > 30_000  # the textured ground is matched
 
 
@@ -338,3 +352,71 @@ def test_far_counts_agree_with_a_direct_count():
             seen = seen[seen >= 0]
             assert n[y, x] == seen.size
             assert far[y, x] == np.count_nonzero(np.abs(seen - winners[y, x]) > 2.5)
+
+
+def test_slant_test_follows_its_formula():
+    # Texture only in the left third of a half-resolution image, so windows to its
+    # right lean left (mu < 0); a plane whose disparity rises 0.05 px per px along
+    # the rows. Refused: |0.05 * 2 mu| > 0.5 (mu in half-resolution px). The border
+    # test stays off (0.05 * 7 < 1 px).
+    rng = np.random.default_rng(1)
+    hh, wh, cw = 40, 60, 7
+    lh = np.zeros((hh, wh), np.float32)
+    lh[:, :20] = rng.normal(size=(hh, 20))
+    u = np.mgrid[0:2 * hh, 0:2 * wh][1].astype(np.float32)
+    everywhere = np.ones((2 * hh, 2 * wh), bool)
+    mu, _ = _texture_offsets(lh, cw)
+    got = _slant_biased(_Slopes(0.05 * u, everywhere), lh, cw, everywhere)
+    bias = _upsample2(np.abs(0.05 * 2 * mu), 2 * hh, 2 * wh)
+    clear = np.abs(bias - 0.5) > 1e-4  # the float32 slopes differ from 0.05 by 1e-7
+    assert (bias > 0.5).any() and not (bias > 0.5).all()
+    np.testing.assert_array_equal(got[clear], (bias > 0.5)[clear])
+    # Texture in the top third, the plane sloping down the rows: the other axis (the
+    # weights stay those of the horizontal gradient, so it is no mere transpose).
+    _, mv = _texture_offsets(lh.T.copy(), cw)
+    got = _slant_biased(_Slopes((0.05 * u).T.copy(), everywhere.T), lh.T.copy(), cw,
+                        everywhere.T)
+    bias = _upsample2(np.abs(0.05 * 2 * mv), 2 * wh, 2 * hh)
+    clear = np.abs(bias - 0.5) > 1e-4
+    assert (bias > 0.5).any() and not (bias > 0.5).all()
+    np.testing.assert_array_equal(got[clear], (bias > 0.5)[clear])
+    # 0.2 px per px: 1.4 px across the half-width refuses every window that leaves the
+    # image (half-resolution rows or columns within 3 of the border), flat texture or not.
+    flat = np.full((hh, wh), 1.0, np.float32)
+    got = _slant_biased(_Slopes(0.2 * u, everywhere), flat, cw, everywhere)
+    inner = np.zeros((hh, wh), bool)
+    inner[3:-3, 3:-3] = True
+    np.testing.assert_array_equal(got, _upsample2(~inner, 2 * hh, 2 * wh))
+    assert not _slant_biased(_Slopes(0.1 * u, everywhere), flat, cw, everywhere).any()
+
+
+@pytest.mark.parametrize("shape", [(10, 14), (11, 15), (1, 1), (7, 2)])
+def test_any2_is_the_block_mapping_of_upsample2(shape):
+    h, w = shape
+    hh, wh = -(-h // 2), -(-w // 2)
+    rng = np.random.default_rng(h * w)
+    mask = rng.random(shape) < 0.2
+    got = _any2(mask, hh, wh)
+    for i in range(hh):
+        for j in range(wh):
+            assert got[i, j] == mask[2 * i:2 * i + 2, 2 * j:2 * j + 2].any()
+    # Every True pixel maps into a True block.
+    assert (_upsample2(got, h, w) >= mask).all()
+
+
+def test_slopes_at_a_pixel_are_the_mean_over_its_box():
+    # A kink: flat left of column 60, 0.1 px per px right of it. The mean slope over a
+    # box is 0.1 times the share of it right of the kink; the tiles make the box up to
+    # 3 px wider on each side, 0.1 * 6 / 57 at most.
+    h, w, cw = 50, 140, 7
+    u = np.mgrid[0:h, 0:w][1].astype(np.float32)
+    d = (0.1 * np.maximum(u - 60, 0)).astype(np.float32)
+    iy, ix = np.nonzero(np.ones((h, w), bool))
+    gu, gv = _slopes_at(_Slopes(d, np.ones((h, w), bool)), iy, ix, cw)
+    half = (8 * cw + 1) // 2
+    diffs = np.zeros(w)
+    diffs[1:-1] = (d[0, 2:] - d[0, :-2]) / 2
+    want = np.array([diffs[max(x - half, 1):min(x + half + 1, w - 1)].mean() for x in ix])
+    np.testing.assert_allclose(gu, want, atol=0.1 * 6 / 57)
+    assert np.abs(gv).max() < 1e-6
+    assert gu.min() == 0 and gu.max() == pytest.approx(0.1)
