@@ -10,7 +10,7 @@ smoothing of the result.
 
 from __future__ import annotations
 
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field
 from itertools import pairwise
 
@@ -245,8 +245,9 @@ def stereo_match(left: ArrayLike, right: ArrayLike, max_disparity: int, *, windo
     ``S_d(x + d)``), with the disparity packed into the low bits of the float's bit
     pattern so that one unsigned integer minimum gives value and index (costs keep
     ``23 - max(8, log2 D)`` mantissa bits, a relative error of at most 2**-15 for
-    D <= 256). The loop is compiled (numba, cached on disk). The costs at ``d - 1`` and
-    ``d + 1`` of the winner give the subpixel parabola
+    D <= 256). The loop is compiled (numba, cached on disk); the coarse matchings'
+    scans (below) run on a second thread while the full-resolution winners are checked.
+    The costs at ``d - 1`` and ``d + 1`` of the winner give the subpixel parabola
     ``d* = d + (S- - S+) / (2 (S- - 2 S0 + S+))``.
 
     The texture test compares the window mean of ``LoG(left)**2`` with the energy the
@@ -329,6 +330,19 @@ def stereo_match(left: ArrayLike, right: ArrayLike, max_disparity: int, *, windo
     noise = _noise_sd(lf)
     gain = _log_gain(log_sigma)
     fine = _match(L, R, d_lo, d_hi, win, lr_tolerance)
+    with ThreadPoolExecutor(1) as pool:
+        # The coarse scans depend on the images alone: they run on the other core while
+        # this thread checks the fine winners.
+        scans = _start_coarse_scans(pool, lf, rf, log_sigma, d_lo, d_hi, coarse,
+                                    lr_tolerance) if coarse else None
+        return _finish(L, R, fine, scans, noise, gain, win, d_lo, d_hi, log_sigma,
+                       texture_threshold, discontinuity, smooth)
+
+
+def _finish(L, R, fine, scans, noise, gain, win, d_lo, d_hi, log_sigma,
+            texture_threshold, discontinuity, smooth) -> Disparity:
+    """The checks of the full-resolution winners, the coarse fill and the smoothing
+    (see :func:`stereo_match`)."""
     # A floor for noiseless images, where the noise estimate is 0: exactly flat windows
     # (LoG energy at rounding level) still fail.
     flat = 1e-6 * float(np.mean(fine.energy))
@@ -351,15 +365,14 @@ def stereo_match(left: ArrayLike, right: ArrayLike, max_disparity: int, *, windo
                "discontinuity": ~smooth_ok}
     disp = fine.disp
     source = np.where(valid, 0, -1).astype(np.int8)
-    if coarse:
+    if scans is not None:
         # Not where the window is flatter than the noise alone would make it (an
         # exactly flat or saturated patch: nothing there is measured, not even noise).
         allowed = (fine.energy > max(_COARSE_TEXTURE * noise**2 * gain, flat)) & \
             ~fine.margin
         disp = disp.copy()
-        _coarse_fill(lf, rf, L, R, win, noise, d_lo, d_hi, coarse, log_sigma, lr_tolerance,
-                     texture_threshold, discontinuity, textured, fine.best_d, allowed,
-                     disp, valid, source)
+        _coarse_fill(scans, L, R, win, noise, log_sigma, texture_threshold, discontinuity,
+                     textured, fine.best_d, allowed, disp, valid, source)
     if smooth:
         disp = _valid_mean3(disp, valid)
     values = np.where(valid, disp, np.nan).astype(np.float32)
@@ -381,19 +394,40 @@ def _check_windows(coarse_windows) -> tuple[int, ...]:
     return out
 
 
-def _coarse_fill(lf, rf, L, R, win, noise, d_lo, d_hi, windows, log_sigma, lr_tolerance,
-                 texture_threshold, discontinuity, textured, best_d, allowed, disp, valid,
-                 source) -> None:
-    """Fill invalid pixels from matchings of the half-resolution pair (see
-    :func:`stereo_match`, Notes); updates ``disp``, ``valid`` and ``source`` in place."""
-    h, w = lf.shape
+@dataclass(frozen=True)
+class _CoarseScans:
+    """The half-resolution pair (grey and LoG) and, per coarse window, its
+    winner-take-all, computed in the background (see :func:`_start_coarse_scans`)."""
+
+    lh: NDArray[np.float32]
+    Lh: NDArray[np.float32]
+    scans: list[tuple[int, int, Future]]  # (tier, window, future of its _Match)
+
+
+def _start_coarse_scans(pool: ThreadPoolExecutor, lf, rf, log_sigma, d_lo, d_hi,
+                        windows, lr_tolerance) -> _CoarseScans | None:
+    """Submit the half-resolution matchings of ``windows`` to ``pool``; None when the
+    half-resolution pair leaves no disparity range to search."""
     lh, rh = cv2.pyrDown(lf), cv2.pyrDown(rf)
     hh, wh = lh.shape
     c_lo, c_hi = d_lo // 2, min(-(-d_hi // 2), wh - 1)
     if c_hi <= c_lo:
-        return
+        return None
     Lh, Rh = _log(lh, log_sigma), _log(rh, log_sigma)
-    noise_floor = _COARSE_TEXTURE * (1 + texture_threshold) * _noise_sd(lh) ** 2 * \
+    # Left-right tolerance halved: the same full-resolution pixels as the 7x7 window's.
+    scans = [(tier, cw, pool.submit(_match, Lh, Rh, c_lo, c_hi, cw, lr_tolerance / 2))
+             for tier, cw in enumerate(windows, start=1) if cw <= min(hh, wh)]
+    return _CoarseScans(lh, Lh, scans)
+
+
+def _coarse_fill(scans, L, R, win, noise, log_sigma, texture_threshold, discontinuity,
+                 textured, best_d, allowed, disp, valid, source) -> None:
+    """Fill invalid pixels from matchings of the half-resolution pair (see
+    :func:`stereo_match`, Notes); updates ``disp``, ``valid`` and ``source`` in place."""
+    h, w = L.shape
+    Lh = scans.Lh
+    hh, wh = Lh.shape
+    noise_floor = _COARSE_TEXTURE * (1 + texture_threshold) * _noise_sd(scans.lh) ** 2 * \
         _log_gain(log_sigma)
     # Two noisy images that match: a mean squared LoG difference of 2 sigma_n**2 gain.
     match_floor = _COARSE_MATCH * 2 * noise**2 * _log_gain(log_sigma)
@@ -405,11 +439,11 @@ def _coarse_fill(lf, rf, L, R, win, noise, d_lo, d_hi, windows, log_sigma, lr_to
     guard = d16 >= 0
     g_hi_src = np.where(guard, best_d, -(1 << 20)).astype(np.float32)
     g_lo_src = np.where(guard, best_d, 1 << 20).astype(np.float32)
-    for tier, cw in enumerate(windows, start=1):
+    for tier, cw, scan in scans.scans:
         open_h = _any2(allowed & ~valid, hh, wh)  # half-resolution pixels still to fill
-        if cw > min(hh, wh) or not open_h.any():
+        if not open_h.any():
             continue
-        m = _match(Lh, Rh, c_lo, c_hi, cw, lr_tolerance / 2)
+        m = scan.result()
         tex = m.found & (m.energy > max(noise_floor, 1e-6 * float(np.mean(m.energy))))
         # Counted only where a pixel below may still be filled.
         n, far = _kernels.far_counts(np.where(tex, m.best_d, -1).astype(np.int32), cw,
