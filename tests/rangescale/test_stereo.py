@@ -236,11 +236,11 @@ def test_shifted_window_ssd_agrees_with_numpy_interpolation():
 
 @pytest.mark.parametrize("seed", [0, 1])
 def test_coarse_fill_refuses_a_steep_slant_whose_texture_fades(seed):
-    # Far ground: disparity falls 0.2 px per row towards the top, where the texture
+    # Far ground: disparity falls 0.1 px per row towards the top, where the texture
     # fades out. A coarse window there takes the disparity of the textured rows below
-    # its centre (off by 2-4 px; before the slant test 760 of 1,455 fills were). Beside
-    # it, a textureless band in the middle, where the texture above and below balance:
-    # filled, to within 1 px.
+    # its centre (before the slant test it filled some 1,700-1,900 pixels there, about
+    # 1,000 of them more than 1 px off). Beside it, a textureless band in the middle,
+    # where the texture above and below balance: filled, to within 1 px.
     left, right, gt = ground_pair(seed, gv=0.1, gap=(135, 145))
     res = stereo_match(left, right, MAX_D)
     coarse = res.source >= 1
