@@ -4,8 +4,8 @@ Laplacian-of-Gaussian images, SSD over a square window for every disparity, winn
 for both images from the one cost pass, parabolic subpixel refinement, a left-right
 consistency check, rejection of windows whose texture does not rise above the image noise
 and of windows that straddle a depth step; then larger windows on the half-resolution pair
-for the pixels so rejected, under guards against fattening and occlusion; and a 3x3
-smoothing of the result.
+for the pixels so rejected, under guards against fattening, occlusion and the bias a
+slanted surface gives a large window; and a 3x3 smoothing of the result.
 """
 
 from __future__ import annotations
