@@ -4,7 +4,8 @@
 Two kinds of pair: a rendered 750x500 table1 frame searched over 128 disparities, and
 photographs from ``skimage.data`` warped by a known disparity field (a slanted plane and a
 raised patch that occludes; exact ground truth, Gaussian sensor noise), searched over 64.
-Each pair also shows the full-resolution window alone (``coarse_windows=()``) and ends
+Each pair also shows the full-resolution window alone (``coarse_windows=()``) and the
+coarse guard that keeps more near depth steps (``coarse_guard='texture'``), and ends
 with a line that checks the targets: on the rendered pair time <= 1.5x SGBM and bad-2 /
 coverage at least those of the full-resolution window alone; on a photo pair coverage
 >= SGBM's with bad-2 <= StereoBM's, and how that coverage margin spreads over ten draws
@@ -57,10 +58,13 @@ def _compare(title: str, left, right, gt, gv, n_disp: int, *, gamma: float = 1.0
 
     print(title)
     ours, fine = "rangescale.stereo_match (7x7 + coarse 15/23)", "  full-resolution 7x7 only"
+    texture = "  coarse_guard='texture'"
     methods = (("cv2.StereoSGBM [reference]", lambda: cv_disp(sgbm)),
                ("cv2.StereoBM (7x7)", lambda: cv_disp(bm)),
                (ours, lambda: stereo_match(left, right, n_disp).values),
-               (fine, lambda: stereo_match(left, right, n_disp, coarse_windows=()).values))
+               (fine, lambda: stereo_match(left, right, n_disp, coarse_windows=()).values),
+               (texture, lambda: stereo_match(left, right, n_disp,
+                                              coarse_guard="texture").values))
     # Interleaved repeats, so that a busy machine slows every method alike.
     times: dict[str, list[float]] = {name: [] for name, _ in methods}
     for _ in range(repeat):
@@ -104,17 +108,19 @@ def main() -> None:
               f"{o.bad2:.4f} <= BM {bm.bad2:.4f}: "
               f"{_verdict(o.coverage >= sg.coverage and o.bad2 <= bm.bad2)}")
         # One noise draw decides little when the margin is a fraction of a percent.
-        margins = np.array([_coverage_margin(background, foreground, s)
-                            for s in NOISE_SEEDS])
-        print(f"  coverage - SGBM's over noise seeds {NOISE_SEEDS[0]}-{NOISE_SEEDS[-1]}: "
-              f"min {margins.min():+.4f}, median {np.median(margins):+.4f}, max "
-              f"{margins.max():+.4f}; at least SGBM's on {int((margins >= 0).sum())} of "
-              f"{margins.size}")
+        for guard in ("span", "texture"):
+            margins = np.array([_coverage_margin(background, foreground, s, guard)
+                                for s in NOISE_SEEDS])
+            print(f"  coverage - SGBM's over noise seeds {NOISE_SEEDS[0]}-{NOISE_SEEDS[-1]}"
+                  f", coarse_guard={guard!r}: min {margins.min():+.4f}, median "
+                  f"{np.median(margins):+.4f}, max {margins.max():+.4f}; at least SGBM's "
+                  f"on {int((margins >= 0).sum())} of {margins.size}")
 
 
-def _coverage_margin(background: str, foreground: str, seed: int) -> float:
+def _coverage_margin(background: str, foreground: str, seed: int, guard: str) -> float:
     left, right, gt, visible = _photo_pair(background, foreground, seed)
     u8l, u8r = ((np.clip(a, 0, 1) * 255).astype(np.uint8) for a in (left, right))
     d = _sgbm(64).compute(u8l, u8r).astype(np.float32) / 16.0
     sgbm = stereo_metrics(np.where(d > 0, d, np.nan), gt, visible).coverage
-    return stereo_metrics(stereo_match(left, right, 64).values, gt, visible).coverage - sgbm
+    ours = stereo_match(left, right, 64, coarse_guard=guard).values
+    return stereo_metrics(ours, gt, visible).coverage - sgbm

@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from rangescale import _stereo_kernels as _kernels
-from rangescale._validate import as_image, positive
+from rangescale._validate import as_image, check_choice, positive
 from rangescale.camera import StereoRig, _bool_array, _integer, _real_array, range_from_disparity
 
 #: Bit pattern of float32 +inf: as uint32, every finite non-negative float is below it,
@@ -187,8 +187,8 @@ class _Match:
 def stereo_match(left: ArrayLike, right: ArrayLike, max_disparity: int, *, window: int = 7,
                  log_sigma: float = 1.0, min_disparity: int = 0, lr_tolerance: float = 1.0,
                  texture_threshold: float = 0.0, discontinuity: float = 3.0,
-                 smooth: bool = True,
-                 coarse_windows: tuple[int, ...] = (15, 23)) -> Disparity:
+                 smooth: bool = True, coarse_windows: tuple[int, ...] = (15, 23),
+                 coarse_guard: str = "span") -> Disparity:
     """Disparity of a rectified grey pair by SSD matching of LoG images.
 
     Parameters
@@ -224,6 +224,16 @@ def stereo_match(left: ArrayLike, right: ArrayLike, max_disparity: int, *, windo
         Windows (odd, ``>= 3``, in pixels of the half-resolution pair) of the coarse
         matchings that fill pixels the full-resolution window rejected (see Notes);
         ``()`` turns them off. A window larger than the half-resolution image is skipped.
+    coarse_guard : {'span', 'texture'}
+        Near depth steps: ``'span'`` refuses a coarse winner wherever the
+        full-resolution winners around it span more than ``discontinuity + 1`` px (see
+        Notes); ``'texture'`` waives that where the full-resolution window is textured,
+        leaving the shifted-window test to catch fattening there. ``'texture'`` keeps
+        more of a real image near its depth steps, at a higher error rate: on the
+        development frames of rendered terrain coverage 0.875 -> 0.897 and bad-2
+        0.0015 -> 0.0020; on the photo pairs of the tests it covers more than
+        ``cv2.StereoSGBM`` on every noise draw tried, where ``'span'`` is at parity on
+        one of them.
 
     Returns
     -------
@@ -325,6 +335,10 @@ def stereo_match(left: ArrayLike, right: ArrayLike, max_disparity: int, *, windo
     if not isinstance(smooth, bool | np.bool_):
         raise TypeError(f"`smooth` must be a bool, got {smooth!r} ({type(smooth).__name__})")
     coarse = _check_windows(coarse_windows)
+    if not isinstance(coarse_guard, str):
+        raise TypeError(f"`coarse_guard` must be a string, got {coarse_guard!r} "
+                        f"({type(coarse_guard).__name__})")
+    check_choice(coarse_guard, ("span", "texture"), "coarse_guard")
 
     L, R = _log(lf, log_sigma), _log(rf, log_sigma)
     noise = _noise_sd(lf)
@@ -336,11 +350,11 @@ def stereo_match(left: ArrayLike, right: ArrayLike, max_disparity: int, *, windo
         scans = _start_coarse_scans(pool, lf, rf, log_sigma, d_lo, d_hi, coarse,
                                     lr_tolerance) if coarse else None
         return _finish(L, R, fine, scans, noise, gain, win, d_lo, d_hi, log_sigma,
-                       texture_threshold, discontinuity, smooth)
+                       texture_threshold, discontinuity, smooth, coarse_guard)
 
 
 def _finish(L, R, fine, scans, noise, gain, win, d_lo, d_hi, log_sigma,
-            texture_threshold, discontinuity, smooth) -> Disparity:
+            texture_threshold, discontinuity, smooth, coarse_guard) -> Disparity:
     """The checks of the full-resolution winners, the coarse fill and the smoothing
     (see :func:`stereo_match`)."""
     # A floor for noiseless images, where the noise estimate is 0: exactly flat windows
@@ -372,7 +386,8 @@ def _finish(L, R, fine, scans, noise, gain, win, d_lo, d_hi, log_sigma,
             ~fine.margin
         disp = disp.copy()
         _coarse_fill(scans, L, R, win, noise, log_sigma, texture_threshold, discontinuity,
-                     textured, fine.best_d, allowed, disp, valid, source)
+                     textured, fine.best_d, allowed, disp, valid, source,
+                     span_waived=textured if coarse_guard == "texture" else None)
     if smooth:
         disp = _valid_mean3(disp, valid)
     values = np.where(valid, disp, np.nan).astype(np.float32)
@@ -421,9 +436,11 @@ def _start_coarse_scans(pool: ThreadPoolExecutor, lf, rf, log_sigma, d_lo, d_hi,
 
 
 def _coarse_fill(scans, L, R, win, noise, log_sigma, texture_threshold, discontinuity,
-                 textured, best_d, allowed, disp, valid, source) -> None:
+                 textured, best_d, allowed, disp, valid, source, *,
+                 span_waived=None) -> None:
     """Fill invalid pixels from matchings of the half-resolution pair (see
-    :func:`stereo_match`, Notes); updates ``disp``, ``valid`` and ``source`` in place."""
+    :func:`stereo_match`, Notes); updates ``disp``, ``valid`` and ``source`` in place.
+    The guard's span test is waived where ``span_waived`` holds."""
     h, w = L.shape
     Lh = scans.Lh
     hh, wh = Lh.shape
@@ -456,8 +473,10 @@ def _coarse_fill(scans, L, R, win, noise, log_sigma, texture_threshold, disconti
         kernel = np.ones((2 * cw + 1, 2 * cw + 1), np.uint8)
         g_hi = cv2.dilate(g_hi_src, kernel)
         g_lo = cv2.erode(g_lo_src, kernel)
-        ok &= (g_hi < -(1 << 19)) | ((g_hi - g_lo <= discontinuity + 1) &
-                                     (d >= g_lo - 1) & (d <= g_hi + 1))
+        span_ok = g_hi - g_lo <= discontinuity + 1
+        if span_waived is not None:
+            span_ok |= span_waived
+        ok &= (g_hi < -(1 << 19)) | (span_ok & (d >= g_lo - 1) & (d <= g_hi + 1))
         # The full-resolution window, shifted by the coarse disparity, must match to
         # within the noise: in an occluded band the coarse winner is the fattened
         # nearer surface, consistent in both images, and only the fine window shows

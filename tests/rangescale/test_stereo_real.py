@@ -55,6 +55,24 @@ def test_coverage_at_least_that_of_sgbm(scored):
     assert ours.bad2 <= fine.bad2 + 0.04, (ours, fine)
 
 
+@pytest.mark.parametrize("seed", [3, 4, 5])
+def test_texture_guard_beats_sgbm_near_the_depth_step(seed):
+    # The pair where the default guard is at parity with SGBM (it wins on 3 of 10
+    # noise draws): waiving the span test where the full-resolution window is textured
+    # keeps the ring around the raised patch, with bad-2 still below StereoBM's.
+    left, right, gt, visible = photo_pair("astronaut", "rocket", seed=seed)
+    sgbm = cv2.StereoSGBM_create(0, N_DISP, 5, P1=8 * 25, P2=32 * 25, disp12MaxDiff=1,
+                                 uniquenessRatio=10, speckleWindowSize=100, speckleRange=2)
+    bm = cv2.StereoBM_create(numDisparities=N_DISP, blockSize=7)
+    span = stereo_metrics(stereo_match(left, right, N_DISP).values, gt, visible)
+    texture = stereo_metrics(stereo_match(left, right, N_DISP, coarse_guard="texture")
+                             .values, gt, visible)
+    ref = stereo_metrics(_opencv(sgbm, left, right), gt, visible)
+    assert texture.coverage >= ref.coverage + 0.005, (texture, ref)
+    assert texture.coverage >= span.coverage + 0.005, (texture, span)
+    assert texture.bad2 <= stereo_metrics(_opencv(bm, left, right), gt, visible).bad2
+
+
 def test_coarse_matchings_fill_only_rejected_pixels(scored):
     res, fine_only = scored["result"], scored["fine_result"]
     # Full-resolution values are kept as they are (before smoothing: compare validity).

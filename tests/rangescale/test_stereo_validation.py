@@ -46,6 +46,10 @@ IMG = np.random.default_rng(7).random((24, 40)).astype(np.float32)
     ({"coarse_windows": 15}, TypeError, "coarse_windows"),
     ({"coarse_windows": "15"}, TypeError, "coarse_windows"),
     ({"coarse_windows": None}, TypeError, "coarse_windows"),
+    ({"coarse_guard": "spam"}, ValueError, "coarse_guard"),
+    ({"coarse_guard": "Span"}, ValueError, "coarse_guard"),
+    ({"coarse_guard": None}, TypeError, "coarse_guard"),
+    ({"coarse_guard": 1}, TypeError, "coarse_guard"),
 ])
 def test_bad_scalars_name_the_argument(kwargs, error, match):
     args = {"max_disparity": 16, **kwargs}
