@@ -45,22 +45,23 @@ def _sgbm(n_disp: int):
                                  uniquenessRatio=10, speckleWindowSize=100, speckleRange=2)
 
 
+def _cv_disp(matcher, u8l, u8r):
+    """An OpenCV matcher's disparity in px, NaN where it gave none."""
+    d = matcher.compute(u8l, u8r).astype(np.float32) / 16.0
+    return np.where(d > 0, d, np.nan)
+
+
 def _compare(title: str, left, right, gt, gv, n_disp: int, *, gamma: float = 1.0,
              repeat: int = 5) -> dict:
     u8l = (np.clip(left, 0, 1) ** (1 / gamma) * 255).astype(np.uint8)
     u8r = (np.clip(right, 0, 1) ** (1 / gamma) * 255).astype(np.uint8)
     bm = cv2.StereoBM_create(numDisparities=n_disp, blockSize=7)
     sgbm = _sgbm(n_disp)
-
-    def cv_disp(matcher):
-        d = matcher.compute(u8l, u8r).astype(np.float32) / 16.0
-        return np.where(d > 0, d, np.nan)
-
     print(title)
     ours, fine = "rangescale.stereo_match (7x7 + coarse 15/23)", "  full-resolution 7x7 only"
     texture = "  coarse_guard='texture'"
-    methods = (("cv2.StereoSGBM [reference]", lambda: cv_disp(sgbm)),
-               ("cv2.StereoBM (7x7)", lambda: cv_disp(bm)),
+    methods = (("cv2.StereoSGBM [reference]", lambda: _cv_disp(sgbm, u8l, u8r)),
+               ("cv2.StereoBM (7x7)", lambda: _cv_disp(bm, u8l, u8r)),
                (ours, lambda: stereo_match(left, right, n_disp).values),
                (fine, lambda: stereo_match(left, right, n_disp, coarse_windows=()).values),
                (texture, lambda: stereo_match(left, right, n_disp,
@@ -120,7 +121,6 @@ def main() -> None:
 def _coverage_margin(background: str, foreground: str, seed: int, guard: str) -> float:
     left, right, gt, visible = _photo_pair(background, foreground, seed)
     u8l, u8r = ((np.clip(a, 0, 1) * 255).astype(np.uint8) for a in (left, right))
-    d = _sgbm(64).compute(u8l, u8r).astype(np.float32) / 16.0
-    sgbm = stereo_metrics(np.where(d > 0, d, np.nan), gt, visible).coverage
+    sgbm = stereo_metrics(_cv_disp(_sgbm(64), u8l, u8r), gt, visible).coverage
     ours = stereo_match(left, right, 64, coarse_guard=guard).values
     return stereo_metrics(ours, gt, visible).coverage - sgbm

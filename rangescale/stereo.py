@@ -349,12 +349,12 @@ def stereo_match(left: ArrayLike, right: ArrayLike, max_disparity: int, *, windo
         # this thread checks the fine winners.
         scans = _start_coarse_scans(pool, lf, rf, log_sigma, d_lo, d_hi, coarse,
                                     lr_tolerance) if coarse else None
-        return _finish(L, R, fine, scans, noise, gain, win, d_lo, d_hi, log_sigma,
-                       texture_threshold, discontinuity, smooth, coarse_guard)
+        return _finish(L, R, fine, scans, noise, gain, win, d_lo, d_hi, texture_threshold,
+                       discontinuity, smooth, coarse_guard)
 
 
-def _finish(L, R, fine, scans, noise, gain, win, d_lo, d_hi, log_sigma,
-            texture_threshold, discontinuity, smooth, coarse_guard) -> Disparity:
+def _finish(L, R, fine, scans, noise, gain, win, d_lo, d_hi, texture_threshold,
+            discontinuity, smooth, coarse_guard) -> Disparity:
     """The checks of the full-resolution winners, the coarse fill and the smoothing
     (see :func:`stereo_match`)."""
     # A floor for noiseless images, where the noise estimate is 0: exactly flat windows
@@ -385,7 +385,7 @@ def _finish(L, R, fine, scans, noise, gain, win, d_lo, d_hi, log_sigma,
         allowed = (fine.energy > max(_COARSE_TEXTURE * noise**2 * gain, flat)) & \
             ~fine.margin
         disp = disp.copy()
-        _coarse_fill(scans, L, R, win, noise, log_sigma, texture_threshold, discontinuity,
+        _coarse_fill(scans, L, R, win, noise, gain, texture_threshold, discontinuity,
                      textured, fine.best_d, allowed, disp, valid, source,
                      span_waived=textured if coarse_guard == "texture" else None)
     if smooth:
@@ -435,7 +435,7 @@ def _start_coarse_scans(pool: ThreadPoolExecutor, lf, rf, log_sigma, d_lo, d_hi,
     return _CoarseScans(lh, Lh, scans)
 
 
-def _coarse_fill(scans, L, R, win, noise, log_sigma, texture_threshold, discontinuity,
+def _coarse_fill(scans, L, R, win, noise, gain, texture_threshold, discontinuity,
                  textured, best_d, allowed, disp, valid, source, *,
                  span_waived=None) -> None:
     """Fill invalid pixels from matchings of the half-resolution pair (see
@@ -444,10 +444,9 @@ def _coarse_fill(scans, L, R, win, noise, log_sigma, texture_threshold, disconti
     h, w = L.shape
     Lh = scans.Lh
     hh, wh = Lh.shape
-    noise_floor = _COARSE_TEXTURE * (1 + texture_threshold) * _noise_sd(scans.lh) ** 2 * \
-        _log_gain(log_sigma)
+    noise_floor = _COARSE_TEXTURE * (1 + texture_threshold) * _noise_sd(scans.lh) ** 2 * gain
     # Two noisy images that match: a mean squared LoG difference of 2 sigma_n**2 gain.
-    match_floor = _COARSE_MATCH * 2 * noise**2 * _log_gain(log_sigma)
+    match_floor = _COARSE_MATCH * 2 * noise**2 * gain
     # The guard's winners: those of textured full-resolution windows, without the
     # small blobs (random winners of weak texture). The winners are integers, and
     # max_disparity < W <= 32767 for int16 (filterSpeckles takes 8- or 16-bit ints).
