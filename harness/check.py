@@ -20,6 +20,12 @@ What is compared, and how:
   regression is measured from the better value. Within the tolerance passes.
 - A method in the baseline but not the run, or in the run but not the baseline, is a change;
   so is a metric the experiment declares that the baseline does not record.
+- Provenance: a baseline records what made it (``made_with``: the code digest, the library
+  versions, and the stage fingerprints of :mod:`harness.stages` on the machine that wrote
+  it). When the run's code or libraries differ from the baseline's, the report says so
+  first: a change may then be that code's, not the detector's. When code and libraries are
+  the same but the numbers differ, the stage fingerprints of this machine are computed and
+  the first stage that computes other numbers than the baseline's machine is named.
 
 Exit codes (:func:`check_exit_code`): 0 passed, 1 changed, 2 invalid input (a malformed or
 empty baseline, missing keys, a non-finite or negative tolerance, a missing run file).
@@ -27,6 +33,7 @@ empty baseline, missing keys, a non-finite or negative tolerance, a missing run 
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import sys
@@ -73,11 +80,14 @@ class Finding:
 
 @dataclass(frozen=True)
 class CheckResult:
-    """The outcome of :func:`check_run`: every finding, in report order."""
+    """The outcome of :func:`check_run`: every finding, in report order, and what is known
+    of where a difference comes from (``provenance``: lines, empty when the baseline was
+    made by this code and these libraries)."""
 
     experiment: str
     baseline_path: str
     findings: tuple[Finding, ...]
+    provenance: tuple[str, ...] = ()
 
     @property
     def ok(self) -> bool:
@@ -97,9 +107,14 @@ class CheckResult:
             parts = [f"{self.count(s)} {s}" for s in ("regressed", "improved", "changed")
                      if self.count(s)]
             head = "check FAILED (" + ", ".join(parts) + ")"
-            if not self.count("regressed") and not self.count("changed"):
+            if self.provenance:
+                head += (": the baseline was not made by this code and these libraries, so "
+                         "the differences may be theirs, not the detector's; review them and "
+                         f"{_UPDATE}")
+            elif not self.count("regressed") and not self.count("changed"):
                 head += f": quality improved beyond tolerance; {_UPDATE}"
         return [f"{head}: {self.experiment} against {self.baseline_path}",
+                *(f"  note: {p}" for p in self.provenance),
                 *(f.line() for f in self.findings)]
 
 
@@ -123,6 +138,8 @@ class RunSummary:
     failures: list[str]
     metrics: dict[str, dict[str, int]]
     directions: dict[str, str]
+    code: dict | None = None
+    path: Path | None = None
 
 
 def read_run(run_dir: str | Path) -> RunSummary:
@@ -174,9 +191,10 @@ def read_run(run_dir: str | Path) -> RunSummary:
         frames, objects = len(per_frame), int(per_frame["objects"].sum())
     failures = sorted(str(f.get("scene", f.get("scene_hash"))) for f in manifest.get(
         "failures", []))
+    code = manifest.get("code") if isinstance(manifest.get("code"), dict) else None
     return RunSummary(str(manifest["experiment"]), int(manifest["seed"]),
                       [int(s) for s in manifest["frame_seeds"]], frames, objects, failures,
-                      metrics, directions)
+                      metrics, directions, code, run)
 
 
 def _count(value, name: str) -> int:
@@ -266,9 +284,73 @@ def make_baseline(run_dir: str | Path, tolerance: Mapping[str, float]) -> dict:
     baseline = {"experiment": run.experiment, "seed": run.seed,
                 "frame_seeds": run.frame_seeds, "frames": run.frames, "objects": run.objects,
                 "failures": run.failures, "tolerance": dict(tolerance),
-                "metrics": run.metrics}
+                "metrics": run.metrics, "made_with": _made_with(run)}
     validate_baseline(baseline, source=f"baseline from run {str(run_dir)!r}")
     return baseline
+
+
+def _made_with(run: RunSummary) -> dict:
+    """The run's code digest and libraries, and this machine's stage fingerprints when
+    this machine's code is the run's (otherwise they would describe other code)."""
+    from harness import stages
+    from scenes.fingerprint import code_fingerprint
+
+    code = run.code or {}
+    out = {"code": code.get("digest"), "sources": code.get("sources"),
+           "libraries": code.get("libraries"), "outcomes": outcomes_digest(run.path)}
+    if code.get("digest") == code_fingerprint()["digest"]:
+        out["stages"] = stages.stage_fingerprints()
+    return out
+
+
+def outcomes_digest(run_dir: str | Path) -> str | None:
+    """SHA-256 (16 hex digits) of a run's ``outcomes.csv`` rows in a fixed order (by
+    scene, object and method), so that two runs of one code on any machine compare
+    exactly; ``None`` when the run has no such file."""
+    path = Path(run_dir) / "outcomes.csv"
+    if not path.is_file():
+        return None
+    try:
+        table = pd.read_csv(path, dtype=str, keep_default_na=False)
+    except pd.errors.EmptyDataError:
+        table = pd.DataFrame()
+    keys = [k for k in ("scene_hash", "object_id", "method") if k in table]
+    text = table.sort_values(keys, kind="stable").to_csv(index=False) if keys else ""
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+def provenance(baseline: dict, run: RunSummary, *, numbers_differ: bool) -> list[str]:
+    """Lines on where a difference between ``baseline`` and ``run`` may come from: other
+    code, other libraries, or (with the same code and libraries, when ``numbers_differ``)
+    the first stage whose numbers this machine computes differently."""
+    made = baseline.get("made_with")
+    if not isinstance(made, dict):
+        return ["the baseline records nothing of the code and libraries that made it "
+                "(written by an older harness)"]
+    code = run.code or {}
+    if not made.get("sources") or not code.get("sources"):
+        return []  # a run or baseline written by hand: nothing is known either way
+    lines = []
+    if made.get("sources") != code.get("sources"):
+        lines.append(f"the baseline was made by other code (sources {made.get('sources')}, "
+                     f"this run's {code.get('sources')})")
+    theirs, mine = made.get("libraries") or {}, code.get("libraries") or {}
+    libs = [f"{k} {theirs.get(k)} -> {mine.get(k)}" for k in sorted(set(theirs) | set(mine))
+            if theirs.get(k) != mine.get(k)]
+    if libs:
+        lines.append("the baseline was made with other libraries: " + ", ".join(libs))
+    if lines or not numbers_differ:
+        return lines
+    if not isinstance(made.get("stages"), dict):
+        return ["same code and libraries, but the baseline records no stage fingerprints "
+                "to tell whether this machine computes other numbers"]
+    from harness import stages
+
+    first = stages.first_difference(stages.stage_fingerprints(), made["stages"])
+    if first is None:
+        return ["same code and libraries, and this machine computes every stage's numbers "
+                "as the baseline's did: the difference is not explained by the machine"]
+    return ["same code and libraries, but this machine computes other numbers than the "
+            f"one that made the baseline: {first}"]
 
 
 def _exact(item: str, base, got, note: str = "") -> Finding:
@@ -331,7 +413,9 @@ def check_run(run_dir: str | Path, baseline_path: str | Path) -> CheckResult:
     for method in sorted(set(run.metrics) - set(baseline["metrics"])):
         out.append(Finding(f"{method}", None, "present", "changed",
                            f"method not in the baseline; {_UPDATE}"))
-    return CheckResult(run.experiment, str(baseline_path), tuple(out))
+    differ = any(f.status != "ok" for f in out)
+    notes = provenance(baseline, run, numbers_differ=differ) if differ else []
+    return CheckResult(run.experiment, str(baseline_path), tuple(out), tuple(notes))
 
 
 def check(run_dir: str | Path, baseline_path: str | Path) -> tuple[bool, list[str]]:

@@ -207,6 +207,27 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return result.exit_code
 
 
+def _cmd_fingerprint(args: argparse.Namespace) -> int:
+    import json
+
+    from harness import stages as st
+
+    theirs = st.read(args.diff) if args.diff else None
+    mine = st.stage_fingerprints()
+    if args.write:
+        from scenes.store import atomic_write_text
+
+        atomic_write_text(args.write, json.dumps(st.document(mine), indent=1) + "\n")
+        print(f"stage fingerprints written: {args.write}")
+    if theirs is None:
+        if not args.write:
+            print(json.dumps(st.document(mine), indent=1))
+        return 0
+    line = st.first_difference(mine, theirs)
+    print(f"every stage is identical to {args.diff}" if line is None else line)
+    return 0 if line is None else 1
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse, with its errors as one line (no usage block) and exit 2."""
 
@@ -287,6 +308,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tolerance", default='{"false_negatives": 1, "false_positives": 2}',
                    help="with --write: JSON of per-metric tolerances")
     p.set_defaults(func=_cmd_check)
+
+    p = sub.add_parser("fingerprint", help="exact hashes of each stage on fixed inputs; "
+                                           "--diff FILE names the first that differs")
+    p.add_argument("--diff", default=None, metavar="FILE",
+                   help="compare with a fingerprint file (harness/baselines/stages.json is "
+                        "this checkout's); exit 1 when a stage differs")
+    p.add_argument("--write", default=None, metavar="FILE", help="write the fingerprints")
+    p.set_defaults(func=_cmd_fingerprint)
 
     p = sub.add_parser("compare", help="paired statistics of B against A (RUN or RUN:METHOD);"
                                        " exit 1 when B is significantly worse")

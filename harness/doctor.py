@@ -86,6 +86,14 @@ def doctor(out=sys.stdout) -> int:
             print(f"{'':<24}  {d}", file=out)
     else:
         print(f"{'lock':<24}every locked version is installed", file=out)
+    from rangescale._dispatch import numpy_dispatch
+
+    nd = numpy_dispatch()
+    print(f"{'numpy dispatch':<24}" + (
+        "AVX-512 code active: results may differ from other machines' in the last bit "
+        "(import rangescale before numpy)" if nd["avx512"] else
+        "the same code on every x86-64 CPU with AVX2 (AVX-512 groups "
+        + ("off" if nd["fixed"] else "absent") + ")"), file=out)
     print(f"{'platform':<24}PYOPENGL_PLATFORM={plat}", file=out)
     size = 64
     try:

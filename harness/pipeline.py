@@ -316,13 +316,8 @@ def run_method(m: Method, cfg: PipelineConfig, image: np.ndarray, range_m: np.nd
 def _range_key(frame_key: str, cfg: PipelineConfig) -> str:
     """What decides a frame's stereo range: the frame, the code (plug-ins included) and
     the parameters."""
-    # The compiled cost scan may reassociate sums (fastmath) by the CPU's vector width, so
-    # a memoised range is only served on the CPU kind that computed it.
-    from llvmlite.binding import get_host_cpu_name
-
     params = {"matcher": cfg.matcher, "fill": cfg.fill, "max_disparity": cfg.max_disparity,
-              "window": cfg.stereo_window, "plugins": _digest(_stereo_plugins(cfg)),
-              "cpu": get_host_cpu_name()}
+              "window": cfg.stereo_window, "plugins": _digest(_stereo_plugins(cfg))}
     return f"{frame_key}|{fingerprint(RANGE_SOURCES, RANGE_LIBRARIES)}|" + json.dumps(
         params, sort_keys=True)
 

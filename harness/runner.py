@@ -85,7 +85,10 @@ def default_run_dir(name: str, seeds: Sequence[int]) -> Path:
 
 
 def _versions() -> dict:
-    return {"python": platform.python_version(), **code_fingerprint()["libraries"]}
+    from rangescale._dispatch import numpy_dispatch
+
+    return {"python": platform.python_version(), **code_fingerprint()["libraries"],
+            "numpy_avx512": numpy_dispatch()["avx512"]}
 
 
 def _check_out(out: str | Path) -> Path:

@@ -12,8 +12,13 @@ recognizer's pieces are in :mod:`rangescale.recognition`).
 Pure numpy / scipy / OpenCV / scikit-image; no rendering and no files. Images are
 converted with ``skimage.util.img_as_float32`` and filtered in float32. Points are
 (x, y) = (column, row) throughout.
+
+Results are the same bits on every x86-64 CPU with AVX2 (see :mod:`rangescale._dispatch`):
+importing rangescale before numpy also fixes numpy's CPU dispatch.
 """
 
+# First, before anything imports numpy.
+from rangescale import _dispatch  # noqa: F401
 from rangescale._validate import SIGMA_MAX, SIGMA_MIN
 from rangescale.baselines import (
     baseline_edges,

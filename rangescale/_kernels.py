@@ -17,6 +17,8 @@ compiles in a few seconds.
 
 from __future__ import annotations
 
+import math
+
 import numba
 import numpy as np
 from llvmlite import ir
@@ -50,6 +52,97 @@ def _fma(typingctx, a, b, c):
     return sig, codegen
 
 
+@intrinsic
+def _bits(typingctx, x):
+    """The bits of a float32 as an int32 (a bit cast)."""
+    if x != types.float32:
+        return None
+
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], ir.IntType(32))
+
+    return types.int32(types.float32), codegen
+
+
+@intrinsic
+def _from_bits(typingctx, i):
+    """The float32 whose bits are the low 32 bits of the integer ``i`` (numba widens
+    int32 arithmetic to int64)."""
+    if not isinstance(i, types.Integer):
+        return None
+
+    def codegen(context, builder, signature, args):
+        v = args[0]
+        if i.bitwidth > 32:
+            v = builder.trunc(v, ir.IntType(32))
+        return builder.bitcast(v, ir.FloatType())
+
+    return types.float32(i), codegen
+
+
+#: Cephes' single-precision logarithm (S. L. Moshier): ``log(1 + f) ~ f - f**2/2 +
+#: f**3 P(f)`` on ``sqrt(1/2) <= 1 + f < sqrt(2)``, ``P`` of degree 8, highest first; and
+#: ``log 2`` split in two so that ``e log 2`` adds exactly.
+_LOG_P = tuple(np.float32(c) for c in (
+    7.0376836292e-2, -1.1514610310e-1, 1.1676998740e-1, -1.2420140846e-1, 1.4249322787e-1,
+    -1.6668057665e-1, 2.0000714765e-1, -2.4999993993e-1, 3.3333331174e-1))
+_LN2_HI = np.float32(0.693359375)
+_LN2_LO = np.float32(-2.12194440e-4)
+_SQRT2 = np.float32(1.41421356)
+
+
+@numba.njit(inline="always")
+def _logf(x):
+    """Natural logarithm of a positive, normal float32, within about 1 ulp: the same bits
+    on every CPU (numpy's ``log`` runs AVX2 or AVX-512 code by the machine, and the two
+    can differ in the last bit). Exponent and mantissa by bit operations, the polynomial
+    by explicit FMAs, so that it still vectorises."""
+    i = _bits(x)
+    e = np.float32((i >> 23) - 127)
+    m = _from_bits((i & np.int32(0x007FFFFF)) | np.int32(0x3F800000))  # in [1, 2)
+    big = m > _SQRT2
+    m = m * _HALF if big else m
+    e = e + _F1 if big else e
+    f = m - _F1
+    z = f * f
+    p = _LOG_P[0]
+    p = _fma(p, f, _LOG_P[1])
+    p = _fma(p, f, _LOG_P[2])
+    p = _fma(p, f, _LOG_P[3])
+    p = _fma(p, f, _LOG_P[4])
+    p = _fma(p, f, _LOG_P[5])
+    p = _fma(p, f, _LOG_P[6])
+    p = _fma(p, f, _LOG_P[7])
+    p = _fma(p, f, _LOG_P[8])
+    y = p * f * z
+    y = _fma(e, _LN2_LO, y)
+    y = _fma(-_HALF, z, y)
+    return _fma(e, _LN2_HI, f + y)
+
+
+@numba.njit(**_JIT)
+def log_ratio_of(sigma, sigma0, log_ratio, out):
+    """``out = log(sigma / sigma0) / log_ratio`` (all float32, ``sigma`` (H, W) positive
+    and normal) with :func:`_logf`."""
+    h, w = sigma.shape
+    for i in range(h):
+        s = sigma[i]
+        o = out[i]
+        for j in range(w):
+            o[j] = _logf(s[j] / sigma0) / log_ratio
+
+
+@numba.njit(**_JIT)
+def exp_scale(k, sigma0, log_ratio, out):
+    """``out = sigma0 * exp(k * log_ratio)`` (``k`` float64, ``out`` float32, any one
+    shape), with the C library's ``exp``: the same on every x86-64 CPU with FMA, where
+    numpy's own varies with the CPU's vector extensions."""
+    a = k.reshape(-1)
+    o = out.reshape(-1)
+    for p in range(a.size):
+        o[p] = np.float32(sigma0 * math.exp(a[p] * log_ratio))
+
+
 # --- the scale bank ----------------------------------------------------------------------
 
 @numba.njit(inline="always")
@@ -75,7 +168,7 @@ def _level_weight(z, k, n):
 
 
 @numba.njit(**_JIT)
-def _snap3(zf, log_ratio, need):
+def _snap3(zf, need):
     """:func:`snap_log_index` for three levels: the middle level is 1 everywhere, so the
     three weights are those of ``z = zf - 1`` and the rows' flags plain reductions."""
     h, w = zf.shape
@@ -85,7 +178,7 @@ def _snap3(zf, log_ratio, need):
         a1 = False
         a2 = False
         for j in range(w):
-            z = row[j] / log_ratio
+            z = row[j]
             s = np.rint(z)
             z = s if np.abs(z - s) < _SNAP else z
             row[j] = z
@@ -99,23 +192,24 @@ def _snap3(zf, log_ratio, need):
 
 
 @numba.njit(**_JIT)
-def snap_log_index(zf, log_ratio, levels, need):
-    """In place: ``zf /= log_ratio``, snapped to the nearest integer within 1e-5.
+def snap_log_index(zf, levels, need):
+    """In place: ``zf`` snapped to the nearest integer within 1e-5.
 
-    ``zf`` (H, W) float32 holds ``log(sigma / sigma0)`` on entry. ``need`` (levels, H)
+    ``zf`` (H, W) float32 holds ``log_ratio(sigma / sigma0)`` on entry
+    (:func:`log_ratio_of`). ``need`` (levels, H)
     bool is set where a row holds a pixel whose weight for that level is non-zero: those
     are the rows where the level's filter must be computed (a pixel at a bank scale
     weighs on that level alone).
     """
     h, w = zf.shape
     if levels == 3:
-        _snap3(zf, log_ratio, need)
+        _snap3(zf, need)
         return
     top = np.float32(levels - 2)
     for i in range(h):
         bits = np.int64(0)  # the levels weighing on some pixel of the row
         for j in range(w):
-            z = zf[i, j] / log_ratio
+            z = zf[i, j]
             s = np.rint(z)
             z = s if np.abs(z - s) < _SNAP else z
             zf[i, j] = z

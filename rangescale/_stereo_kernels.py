@@ -16,6 +16,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from rangescale._kernels import _fma
+
 #: Bit pattern of float32 +inf; every finite non-negative float32 is below it as uint32.
 INF_BITS = np.uint32(0x7F800000)
 
@@ -25,18 +27,19 @@ INF_BITS = np.uint32(0x7F800000)
 _REFRESH = 32
 
 
-@numba.njit(cache=True, nogil=True, fastmath=True)
+@numba.njit(cache=True, nogil=True)
 def _column(L, Rp, c, rows, signs, n_d, vc):  # pragma: no cover - compiled
     """``vc[k] += sum_j signs[j] * (L[rows[j], c] - Rp[rows[j], c + k])**2`` (with
     ``Rp`` the right image padded on the left by ``d_hi`` columns, ``Rp[j, c + k]`` is
-    ``R(j, c - d)`` for ``d = d_hi - k``)."""
+    ``R(j, c - d)`` for ``d = d_hi - k``), the rows in order, each term one explicit FMA:
+    no ``fastmath``, so that no CPU's vector width reorders the sums."""
     for j in range(rows.shape[0]):
         lv = L[rows[j], c]
         rrow = Rp[rows[j], c:c + n_d]
         sg = signs[j]
         for k in range(n_d):
             diff = lv - rrow[k]
-            vc[k] += sg * (diff * diff)
+            vc[k] = _fma(sg, diff * diff, vc[k])
 
 
 @numba.njit(cache=True, nogil=True)

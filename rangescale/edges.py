@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -17,7 +16,7 @@ from rangescale._validate import (
     dtype_max,
     positive,
 )
-from rangescale.scale import ScaleBank, ScaleMap, as_bank, bank_responses, workspace
+from rangescale.scale import ScaleBank, ScaleMap, as_bank, bank_responses, hypot, workspace
 
 #: Default adaptive rule (MATLAB's ``edge(I, 'canny')``): the high threshold is this
 #: quantile of the normalised gradient magnitude, the low one ``LOW_RATIO`` times it.
@@ -109,7 +108,7 @@ def _state(gx: NDArray[np.float32], gy: NDArray[np.float32],
     ``low``) or 2 (kept, above ``high`` too); also the flat indices of the 1s (a
     workspace array) and their number. Thresholds compare in float32, as numpy compares
     a float32 map with a Python float."""
-    norm = magnitude if is_hypot else cv2.magnitude(gx, gy)
+    norm = magnitude if is_hypot else hypot(gx, gy)
     with np.errstate(over="ignore"):  # a threshold past float32 is +inf: nothing above
         lo32 = np.float32(0.0 if low is None else low)
         hi32 = np.float32(np.inf if high is None else high)
@@ -128,7 +127,7 @@ def _suppress(gx: NDArray[np.float32], gy: NDArray[np.float32],
     """:func:`nonmax_suppression` on checked float32 input. With ``low`` and ``high``
     (``low <= high``) it returns hysteresis' ``weak`` (kept and above ``low``) and
     ``strong`` (kept and above ``high``) maps instead, in the same pass. ``is_hypot``
-    says that ``magnitude`` is ``cv2.magnitude(gx, gy)``, which is then not recomputed."""
+    says that ``magnitude`` is ``hypot(gx, gy)``, which is then not recomputed."""
     if high is None:
         state, _, _ = _state(gx, gy, magnitude, mask, low, None, is_hypot=is_hypot,
                              out=np.empty(magnitude.shape, np.uint8))
@@ -353,7 +352,7 @@ def detect_edges(image: ArrayLike, sigma: float | ArrayLike | ScaleMap = 1.0,
 
     (gx, gy, magnitude), used = bank_responses(img, sig, ("dx", "dy"), bank, border,
                                                normalized=True, spare=1)
-    cv2.magnitude(gx, gy, magnitude)
+    hypot(gx, gy, out=magnitude)
 
     if use_quantiles:
         low = _quantile(magnitude, low_threshold if low_threshold is not None else 0.1, m)

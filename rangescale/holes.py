@@ -10,6 +10,7 @@ from scipy import ndimage as ndi
 from rangescale._validate import as_image, check_choice, positive
 from rangescale.camera import _integer
 from rangescale.camera import _real_array as _real_values
+from rangescale.scale import laplacian_of_gaussian
 
 
 def _choice(value, choices, name: str) -> str:
@@ -214,7 +215,7 @@ def make_holes(shape: tuple[int, int], model: str, fraction: float, *,
         if image is None:
             raise ValueError("the `texture` hole model needs `image`")
         img = np.asarray(image, dtype=np.float32)
-        log = cv2.Laplacian(cv2.GaussianBlur(img, (0, 0), 1.0), cv2.CV_32F)
+        log = laplacian_of_gaussian(np.ascontiguousarray(img), 1.0)
         energy = cv2.boxFilter(log * log, -1, (9, 9))
         score = -energy.ravel().astype(np.float64) + 1e-12 * rng.random(n)
     else:  # occlusion

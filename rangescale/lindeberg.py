@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from rangescale import _kernels as _compiled
 from rangescale._validate import as_image, border_code, positive
 from rangescale.scale import ScaleBank, as_bank, filter_at
 
@@ -94,5 +97,7 @@ def lindeberg_scale(image: ArrayLike, *, bank: ScaleBank | None = None, gamma: f
     with np.errstate(divide="ignore", invalid="ignore"):
         z = np.where(concave, (e_m - e_p) / (2 * np.where(concave, curvature, 1)), 0.0)
     z = np.where(concave, np.clip(z, -1.0, 1.0), best - k)
-    log_s = np.log(bank.sigma0) + (k + z) * np.log(bank.ratio)
-    return np.clip(np.exp(log_s), bank.sigma_min, bank.sigma_max).astype(np.float32)
+    sigma = np.empty(img.shape, np.float32)
+    _compiled.exp_scale(np.ascontiguousarray(k + z, dtype=np.float64), bank.sigma0,
+                        math.log(bank.ratio), sigma)
+    return np.clip(sigma, np.float32(bank.sigma_min), np.float32(bank.sigma_max))

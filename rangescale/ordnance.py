@@ -258,8 +258,14 @@ def find_ordnance(edges: ArrayLike, orientation: ArrayLike, range_m: ArrayLike, 
     >>> r = np.full(img.shape, 700 * 0.23 / 8)
     >>> cand = find_ordnance(res.edges, res.orientation, r, 700.0,
     ...                      magnitude=res.magnitude, cues=Cues.small_bomb())
-    >>> len(cand), cand.centre[0].tolist(), float(cand.width[0]), float(cand.axis_angle[0])
-    (1, [89.0, 59.5], 7.0, 0.0)
+    >>> len(cand), float(cand.width[0]), float(cand.axis_angle[0])
+    (1, 7.0, 0.0)
+
+    Its centre is the bar's middle, (89.5, 59.5), to half a pixel (which end of a
+    symmetric bar's sides the suppression keeps is a tie):
+
+    >>> bool(np.abs(cand.centre[0] - [89.5, 59.5]).max() <= 0.5)
+    True
     """
     if not isinstance(cues, Cues):
         raise TypeError(f"`cues` must be a Cues, got {type(cues).__name__}")

@@ -22,6 +22,7 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from rangescale import _filters
 from rangescale import _kernels as _compiled
 from rangescale._validate import (
     SIGMA_MAX,
@@ -139,18 +140,15 @@ class ScaleBank:
         within 1e-5 so that the weights are exactly one-hot at the bank's scales, and the
         ``(levels, H)`` rows where each level has a non-zero weight somewhere.
 
-        The logarithm is numpy's (its SIMD ``log`` defines the values); the division,
-        the snapping and the rows are one compiled pass
-        (:func:`rangescale._kernels.snap_log_index`).
+        The logarithm is the compiled :func:`rangescale._kernels.log_ratio_of` (the same
+        bits on every CPU, unlike numpy's); the snapping and the rows are one more compiled
+        pass (:func:`rangescale._kernels.snap_log_index`).
         """
         zf = workspace("log_index", clamped.shape)
-        if self.sigma0 != 1:
-            np.divide(clamped, np.float32(self.sigma0), out=zf)
-            np.log(zf, out=zf)
-        else:
-            np.log(clamped, out=zf)
+        _compiled.log_ratio_of(clamped, np.float32(self.sigma0),
+                               np.float32(math.log(self.ratio)), zf)
         need = np.empty((self.levels, clamped.shape[0]), bool)
-        _compiled.snap_log_index(zf, np.float32(math.log(self.ratio)), self.levels, need)
+        _compiled.snap_log_index(zf, self.levels, need)
         return zf, need
 
     def level_weights(self, sigma: ArrayLike) -> NDArray[np.float32]:
@@ -194,8 +192,12 @@ WORKSPACE_MAX = 1 << 25
 WORKSPACE_BYTES = 1 << 28
 
 
-def workspace(slot: str, shape: tuple[int, ...], dtype=np.float32) -> NDArray:
+def workspace(slot: str, shape: tuple[int, ...], dtype=np.float32, *,
+              grow: bool = False) -> NDArray:
     """A scratch array for ``slot``, kept per thread and reused by the next call.
+
+    With ``grow`` the slot keeps a flat block that only has to be large enough: calls of
+    varying shapes (row bands of one image) then share it instead of each making one.
 
     Contents are undefined. A fresh full-size array costs a page fault per 4 KiB at first
     touch (0.3 ms for a 750x500 float32 map, more than a pass of arithmetic over it);
@@ -209,14 +211,17 @@ def workspace(slot: str, shape: tuple[int, ...], dtype=np.float32) -> NDArray:
         cache = _LOCAL.arrays = {}
     dtype = np.dtype(dtype)
     a = cache.get(slot)
+    if grow and a is not None and a.dtype == dtype and a.ndim == 1 and \
+            a.size >= math.prod(shape):
+        return a[:math.prod(shape)].reshape(shape)
     if a is None or a.shape != tuple(shape) or a.dtype != dtype:
-        a = np.empty(shape, dtype)
+        a = np.empty(math.prod(shape) if grow else shape, dtype)
         if a.size <= WORKSPACE_MAX:
             cache.pop(slot, None)
             if sum(b.nbytes for b in cache.values()) + a.nbytes > WORKSPACE_BYTES:
                 cache.clear()
             cache[slot] = a
-    return a
+    return a.reshape(shape) if grow else a
 
 
 @dataclass(frozen=True)
@@ -314,7 +319,9 @@ def _radius(sigma: float) -> int:
 def _kernels(sigma: float) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
     radius = _radius(sigma)
     x = np.arange(-radius, radius + 1, dtype=np.float64)
-    g = np.exp(-0.5 * (x / sigma) ** 2)
+    # math.exp (the C library's) rather than numpy's, whose AVX-512 code differs from its
+    # AVX2 code in the last bit: the taps are then the same on every CPU.
+    g = np.array([math.exp(-0.5 * (t / sigma) * (t / sigma)) for t in x.tolist()])
     g /= g.sum()
     dg = x * g
     dg *= 1.0 / (sigma * math.sqrt(2 * math.pi) * dg[x > 0].sum())
@@ -386,7 +393,62 @@ def _filter_into(image: NDArray[np.float32], sigma: float, kind: str, border: in
         dg = ramp_derivative_kernel(sigma)
         kind = kind[:2]
     kx, ky = {"smooth": (g, g), "dx": (dg, g), "dy": (g, dg)}[kind]
-    return cv2.sepFilter2D(image, cv2.CV_32F, kx, ky, dst=dst, borderType=border)
+    return correlate_separable(image, kx, ky, border, dst=dst)
+
+
+def correlate_separable(image: NDArray[np.float32], kx: NDArray[np.float32],
+                        ky: NDArray[np.float32], border: int = cv2.BORDER_REPLICATE, *,
+                        dst: NDArray[np.float32] | None = None) -> NDArray[np.float32]:
+    """``image`` (H, W) float32 correlated along rows with ``kx``, then along columns with
+    ``ky`` (odd-length float32 kernels), as ``cv2.sepFilter2D`` does, but with the same
+    bits on every CPU (:mod:`rangescale._filters`). ``border`` is an OpenCV border code
+    (constant, replicate, reflect or reflect-101); ``dst`` (H, W) float32 receives the
+    result when given.
+
+    Examples
+    --------
+    >>> img = np.zeros((5, 5), np.float32); img[2, 2] = 1
+    >>> k = np.array([1, 2, 1], np.float32)
+    >>> correlate_separable(img, k, k)[1:4, 1:4].tolist()
+    [[1.0, 2.0, 1.0], [2.0, 4.0, 2.0], [1.0, 2.0, 1.0]]
+    """
+    kx = np.ascontiguousarray(kx, dtype=np.float32)
+    ky = np.ascontiguousarray(ky, dtype=np.float32)
+    if dst is None:
+        dst = np.empty(image.shape, np.float32)
+    tmp = workspace("separable_rows", image.shape, grow=True)
+    _filters.sep_filter(image, kx, _filters.symmetry(kx), ky, _filters.symmetry(ky), border,
+                        tmp, dst)
+    return dst
+
+
+def laplacian_of_gaussian(image: NDArray[np.float32], sigma: float) -> NDArray[np.float32]:
+    """The 5-point Laplacian of ``image`` (H, W) float32 smoothed at ``sigma`` (within
+    ``[SIGMA_MIN, SIGMA_MAX]``), the border replicated: the stereo matcher's prefilter,
+    with the same bits on every CPU.
+
+    Examples
+    --------
+    >>> img = np.zeros((9, 9), np.float32); img[4, 4] = 1
+    >>> log = laplacian_of_gaussian(img, 1.0)
+    >>> bool(log[4, 4] < 0), bool(abs(float(log.sum())) < 1e-6)
+    (True, True)
+    """
+    g, _ = _kernels(check_sigma(sigma))
+    smoothed = correlate_separable(image, g, g, cv2.BORDER_REPLICATE)
+    out = np.empty_like(smoothed)
+    _filters.laplacian(smoothed, out)
+    return out
+
+
+def hypot(gx: NDArray[np.float32], gy: NDArray[np.float32], *,
+          out: NDArray[np.float32] | None = None) -> NDArray[np.float32]:
+    """``sqrt(gx**2 + gy**2)`` of two C-contiguous float32 arrays of one shape, rounded
+    the same way on every CPU (``cv2.magnitude`` is not); ``out`` may be one of them."""
+    if out is None:
+        out = np.empty(gx.shape, np.float32)
+    _filters.hypot(gx, gy, out)
+    return out
 
 
 def _row_runs(need: NDArray[np.bool_], gap: int) -> list[tuple[int, int]]:
@@ -551,7 +613,7 @@ class Gradient:
     @property
     def magnitude(self) -> NDArray[np.float32]:
         """``sqrt(x**2 + y**2)``."""
-        return cv2.magnitude(self.x, self.y)
+        return hypot(self.x, self.y)
 
 
 def gaussian_gradient(image: ArrayLike, sigma: float | ArrayLike | ScaleMap = 1.0, *,

@@ -21,6 +21,7 @@ from numpy.typing import ArrayLike, NDArray
 from rangescale import _stereo_kernels as _kernels
 from rangescale._validate import as_image, check_choice, positive
 from rangescale.camera import StereoRig, _bool_array, _integer, _real_array, range_from_disparity
+from rangescale.scale import laplacian_of_gaussian
 
 #: Bit pattern of float32 +inf: as uint32, every finite non-negative float is below it,
 #: and every negative one (a running sum that rounded below zero) above it.
@@ -115,8 +116,7 @@ def _check_pair(left: ArrayLike, right: ArrayLike) -> tuple[NDArray, NDArray]:
 
 
 def _log(image: NDArray[np.float32], sigma: float) -> NDArray[np.float32]:
-    smoothed = cv2.GaussianBlur(image, (0, 0), sigma, borderType=cv2.BORDER_REPLICATE)
-    return cv2.Laplacian(smoothed, cv2.CV_32F, ksize=1, borderType=cv2.BORDER_REPLICATE)
+    return laplacian_of_gaussian(image, sigma)
 
 
 def _noise_sd(image: NDArray[np.float32]) -> float:
@@ -555,9 +555,10 @@ def _texture_offsets(image: NDArray[np.float32], win: int
     the window's centroid weighted by the squared horizontal gradient of ``image``, both
     (H, W) float64. The border is repeated, as in the cost scan, and a repeated pixel
     counts at the position of the pixel it repeats."""
-    # float64: the squared gradients of a very dim image underflow float32.
-    gx = cv2.Sobel(image, cv2.CV_64F, 1, 0, ksize=1, scale=0.5,
-                   borderType=cv2.BORDER_REPLICATE)
+    # float64: the squared gradients of a very dim image underflow float32. The central
+    # difference of two float32 values is exact in float64.
+    padded = np.pad(image.astype(np.float64), ((0, 0), (1, 1)), mode="edge")
+    gx = 0.5 * (padded[:, 2:] - padded[:, :-2])
     weight = gx * gx
     hh, wh = image.shape
     v, u = np.mgrid[0:hh, 0:wh].astype(np.float64)

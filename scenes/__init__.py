@@ -10,6 +10,12 @@ nothing of detectors; shares only :mod:`rangescale.camera` with the method.
 
 from __future__ import annotations
 
+# isort: off
+# First: importing rangescale fixes numpy's CPU dispatch before numpy loads
+# (rangescale._dispatch); the camera model is the piece scenes shares anyway.
+import rangescale.camera  # noqa: F401
+# isort: on
+
 import os
 
 from scenes import render as _render_module  # as a module: `scenes.render` stays one

@@ -97,6 +97,49 @@ def _compile_shaders_once(renderer) -> None:
     cache.get_program = get_program
 
 
+#: How far from orthonormal a pose's rotation may be (largest entry of ``R^T R - I``).
+POSE_TOLERANCE = 1e-9
+
+
+def check_pose(pose, name: str = "pose") -> np.ndarray:
+    """Return ``pose`` as a (4, 4) float64 array if it is a proper rigid transform, or
+    raise ``ValueError`` naming ``name``.
+
+    pyrender keeps a node's orientation as a quaternion, which cannot hold a reflection
+    (determinant -1): it would silently keep some rotation of its own choosing (a sun
+    pose built as a reflection once lit half the frames from below the horizon).
+    """
+    m = np.asarray(pose, dtype=np.float64)
+    if m.shape != (4, 4) or not np.isfinite(m).all():
+        raise ValueError(f"`{name}` must be a finite (4, 4) matrix, got shape {m.shape}")
+    if not np.array_equal(m[3], [0.0, 0.0, 0.0, 1.0]):
+        raise ValueError(f"`{name}` must have the bottom row [0, 0, 0, 1], got {m[3].tolist()}")
+    r = m[:3, :3]
+    off = float(np.abs(r.T @ r - np.eye(3)).max())
+    if off > POSE_TOLERANCE:
+        raise ValueError(f"`{name}` must be a rotation and a translation: its 3x3 part is "
+                         f"not orthonormal (R^T R - I reaches {off:.3g})")
+    det = float(np.linalg.det(r))
+    if det < 0:
+        raise ValueError(f"`{name}` is a reflection (determinant {det:.3g}), not a rotation; "
+                         "pyrender cannot hold it")
+    return m
+
+
+def add_node(scene, obj, pose=None):
+    """Add ``obj`` (a pyrender mesh, light or camera) to ``scene`` at ``pose`` (identity
+    when ``None``), after :func:`check_pose`; returns the node.
+
+    The node keeps the exact matrix given: pyrender would otherwise rebuild it from the
+    quaternion it derives by an eigen-decomposition, whose last bits depend on the
+    LAPACK kernels of the CPU.
+    """
+    m = np.eye(4) if pose is None else check_pose(pose)
+    node = scene.add(obj, pose=m)
+    scene.set_pose(node, m)
+    return node
+
+
 def split_alpha(renderer, colour: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """RGB and alpha of the pass just drawn. pyrender returns RGBA when it renders into
     its own framebuffer (EGL); on OSMesa it reads RGB only, so the alpha is read here."""

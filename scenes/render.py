@@ -25,14 +25,14 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import lru_cache
 
-import cv2
 import numpy as np
 import trimesh
 from numpy.typing import NDArray
+from scipy import ndimage as ndi
 
 from rangescale.camera import PinholeCamera
 from scenes.frame import Frame, with_derived
-from scenes.gl import load_pyrender, open_renderer, split_alpha
+from scenes.gl import add_node, check_pose, load_pyrender, open_renderer, split_alpha
 from scenes.meshes import (
     ORDNANCE_PRESETS,
     Heightfield,
@@ -608,7 +608,7 @@ def _build_stage(spec: SceneSpec, rig: VehicleRig, relief: Heightfield,
                                _material(pyrender, p.colour, roughness=p.roughness,
                                          alpha=alpha(k)),
                                normals=p.normals)
-        seg_map[scene.add(pyrender.Mesh([primitive]), pose=p.pose)] = _id_colour(p.id)
+        seg_map[add_node(scene, pyrender.Mesh([primitive]), p.pose)] = _id_colour(p.id)
     k = len(placed) + 2
     if clutter.has_rocks:
         node = _add_batch(pyrender, scene, clutter.rocks, alpha(k), CLUTTER_SORT_OFFSET_M)
@@ -623,7 +623,7 @@ def _build_stage(spec: SceneSpec, rig: VehicleRig, relief: Heightfield,
     # pyrender's pixel centres sit at i + 0.5, OpenCV's (ours) at i.
     camera = pyrender.IntrinsicsCamera(cam.fx, cam.fy, cam.cx + 0.5, cam.cy + 0.5,
                                        znear=ZNEAR_M, zfar=ZFAR_M)
-    return _Stage(scene, scene.add(camera, pose=rig.gl_pose()), seg_map, alpha_ids)
+    return _Stage(scene, add_node(scene, camera, rig.gl_pose()), seg_map, alpha_ids)
 
 
 def _add_terrain(pyrender, scene, spec: SceneSpec, relief: Heightfield, alpha: float):
@@ -640,7 +640,7 @@ def _add_terrain(pyrender, scene, spec: SceneSpec, relief: Heightfield, alpha: f
                                                  beta=ALBEDO_BETA)
                         if gravel else None, albedo_sd=ALBEDO_FIELD_SD)
     texture = _texture("gravel", variant) if gravel else _texture("dots", 0, spec.dot_radius)
-    return scene.add(pyrender.Mesh([_primitive(
+    return add_node(scene, pyrender.Mesh([_primitive(
         pyrender, mesh.vertices, mesh.faces, _material(pyrender, texture=texture, alpha=alpha),
         uv=mesh.visual.uv, gain=mesh.metadata.get("vertex_gain"))]))
 
@@ -650,10 +650,10 @@ def _add_batch(pyrender, scene, batch: MeshBatch, alpha: float, sort_offset: flo
     node ``sort_offset`` metres below the origin (see CLUTTER_SORT_OFFSET_M)."""
     pose = np.eye(4)
     pose[2, 3] = -sort_offset
-    return scene.add(pyrender.Mesh([_primitive(
+    return add_node(scene, pyrender.Mesh([_primitive(
         pyrender, batch.vertices, batch.faces,
         _material(pyrender, roughness=ROCK_ROUGHNESS, alpha=alpha),
-        normals=batch.normals, gain=_linear_colours(batch.colours))]), pose=pose)
+        normals=batch.normals, gain=_linear_colours(batch.colours))]), pose)
 
 
 def _linear_colours(rgba8: NDArray[np.uint8]) -> NDArray[np.float32]:
@@ -665,17 +665,35 @@ def _linear_colours(rgba8: NDArray[np.uint8]) -> NDArray[np.float32]:
 
 def _add_lights(pyrender, scene, spec: SceneSpec) -> None:
     """The sun, from a seeded direction, and the sky light from straight above."""
+    _add_light(pyrender, scene, SUN_INTENSITY, sun_pose(sun_direction(spec)))
+    _add_light(pyrender, scene, SKY_INTENSITY, np.eye(4))
+
+
+def sun_direction(spec: SceneSpec) -> NDArray[np.float64]:
+    """The unit vector the sunlight travels along (world frame, z up): from a seeded
+    azimuth and an elevation in ``SUN_ELEVATION_DEG`` above the horizon."""
     sun_rng = substream(spec.seed, "sun")
     elev = math.radians(sun_rng.uniform(*SUN_ELEVATION_DEG))
     azim = sun_rng.uniform(0, 2 * np.pi)
-    travel = -np.array([math.cos(elev) * math.sin(azim), math.cos(elev) * math.cos(azim),
-                        math.sin(elev)])  # the direction the light travels
-    x = np.cross([0.0, 0.0, 1.0], travel) if abs(travel[2]) < 0.999 else np.array([1.0, 0, 0])
+    return -np.array([math.cos(elev) * math.sin(azim), math.cos(elev) * math.cos(azim),
+                      math.sin(elev)])
+
+
+def sun_pose(travel: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The rotation whose -z axis is the unit vector ``travel`` (pyrender's lights shine
+    along their node's -z): columns ``x``, ``z cross x``, ``z = -travel``, a right-handed
+    frame (determinant +1)."""
+    z = -np.asarray(travel, dtype=np.float64)
+    x = np.cross([0.0, 0.0, 1.0], z) if abs(z[2]) < 0.999 else np.array([1.0, 0.0, 0.0])
     x /= np.linalg.norm(x)
     pose = np.eye(4)
-    pose[:3, :3] = np.stack([x, np.cross(travel, x), -travel], 1)  # lights look down -z
-    scene.add(pyrender.DirectionalLight(intensity=SUN_INTENSITY), pose=pose)
-    scene.add(pyrender.DirectionalLight(intensity=SKY_INTENSITY), pose=np.eye(4))
+    pose[:3, :3] = np.stack([x, np.cross(z, x), z], 1)
+    return check_pose(pose, "sun pose")
+
+
+def _add_light(pyrender, scene, intensity: float, pose: NDArray[np.float64]) -> None:
+    """A directional light of ``intensity`` shining along ``pose``'s -z axis."""
+    add_node(scene, pyrender.DirectionalLight(intensity=intensity), pose)
 
 
 @dataclass
@@ -702,7 +720,7 @@ def _render_views(stage: _Stage, rig: VehicleRig, timings: dict | None = None) -
     if stage.needs_segmentation:
         with _timed(timings, "pass: left segmentation"):
             segmentation, _ = r.render(scene, pyrender.RenderFlags.SEG, stage.seg_map)
-    scene.set_pose(cam, rig.gl_pose(right=True))
+    scene.set_pose(cam, check_pose(rig.gl_pose(right=True), "right camera pose"))
     with _timed(timings, "pass: right colour+depth"):
         right_rgb, right_depth = r.render(scene)
     return _Views(left_rgb, left_depth, left_alpha, right_rgb, right_depth, segmentation)
@@ -772,7 +790,11 @@ def _instance(segmentation: NDArray[np.uint8] | None, depth: NDArray) -> NDArray
 
 def _grey(rgb: NDArray[np.uint8]) -> NDArray[np.float32]:
     """Linear luminance in [0, 1] of the renderer's gamma-encoded output."""
-    return (np.take(_LINEAR_LUT, rgb) @ LUMA_WEIGHTS).astype(np.float32)
+    lin = np.take(_LINEAR_LUT, rgb)
+    # Products and sums in a fixed order (a matrix product would go to BLAS, whose
+    # kernels sum in an order of the CPU's choosing).
+    w = LUMA_WEIGHTS
+    return (lin[..., 0] * w[0] + lin[..., 1] * w[1]) + lin[..., 2] * w[2]
 
 
 def _noisy(image: NDArray[np.float32], range_m: NDArray, spec: SceneSpec,
@@ -782,7 +804,9 @@ def _noisy(image: NDArray[np.float32], range_m: NDArray, spec: SceneSpec,
     n = spec.noise
     out = image
     if n.blur_sigma > 0:
-        out = cv2.GaussianBlur(out, (0, 0), n.blur_sigma, borderType=cv2.BORDER_REPLICATE)
+        # scipy's filter (plain C, no CPU dispatch): OpenCV's rounds by the CPU's vector
+        # extensions.
+        out = ndi.gaussian_filter(out, n.blur_sigma, mode="nearest", truncate=4.0)
     sd = n.sensor_sd
     if n.range_sd > 0:
         with np.errstate(divide="ignore", invalid="ignore"):

@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+# isort: off
+# Before numpy: fixes numpy's CPU dispatch for the whole suite (rangescale._dispatch).
+import rangescale  # noqa: F401
+# isort: on
+
 import numpy as np
 import pytest
 from skimage import data

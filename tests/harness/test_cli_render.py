@@ -3,10 +3,12 @@ import sys
 
 import cv2
 
+from tests.limits import PROCESS_S
+
 
 def _harness(*args, **kw):
     return subprocess.run([sys.executable, "-m", "harness", *args], capture_output=True,
-                          text=True, timeout=300, **kw)
+                          text=True, timeout=PROCESS_S, **kw)
 
 
 def test_render_writes_frames_and_contact_sheet(tmp_path):

@@ -2,11 +2,13 @@ import os
 import subprocess
 import sys
 
+from tests.limits import SHORT_S
+
 
 def _doctor(env_extra):
     env = {k: v for k, v in os.environ.items() if k != "PYOPENGL_PLATFORM"} | env_extra
     return subprocess.run([sys.executable, "-m", "harness", "doctor"], capture_output=True,
-                          text=True, env=env, timeout=120)
+                          text=True, env=env, timeout=SHORT_S)
 
 
 def test_doctor_renders_here():

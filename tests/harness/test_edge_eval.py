@@ -13,7 +13,9 @@ from harness.edge_eval import (
     precision_recall,
 )
 
-FIXTURE = Path(__file__).parents[3] / "shared" / "reference" / "bsds500_bench"
+# The official MATLAB numbers on five BSDS500 images, vendored with their MIT licence
+# (tests/data/bsds500_bench/README.md says where they come from).
+FIXTURE = Path(__file__).parents[1] / "data" / "bsds500_bench"
 
 
 def _circle(shape=(120, 160), centre=(60, 80), r=40):

@@ -13,6 +13,7 @@ import pytest
 
 from harness.compare import compare
 from harness.runner import run_experiment
+from tests.limits import PROCESS_S
 
 EXAMPLES = Path(__file__).parents[2] / "examples"
 
@@ -33,6 +34,6 @@ def test_the_gate_catches_a_degraded_detector_on_table1(tmp_path, frame_cache_ro
     # The CLI gives the same verdicts as exit codes, for a CI job to gate on.
     cli = [sys.executable, "-m", "harness", "compare"]
     assert subprocess.run([*cli, f"{run}:variable", f"{run}:degraded"],
-                          capture_output=True, timeout=300).returncode == 1
+                          capture_output=True, timeout=PROCESS_S).returncode == 1
     assert subprocess.run([*cli, f"{run}:variable", f"{run}:same"],
-                          capture_output=True, timeout=300).returncode == 0
+                          capture_output=True, timeout=PROCESS_S).returncode == 0

@@ -19,6 +19,7 @@ from filelock import FileLock
 
 import harness.runner as runner
 from harness.runner import RunFailed, run_experiment
+from tests.limits import FIRST_TASK_S, PROCESS_S, STOP_S, WORKER_EXIT_S
 
 ROOT = Path(__file__).parents[2]
 TINY = """
@@ -105,7 +106,7 @@ def test_results_follow_the_code(tmp_path, frame_cache_root):
     env = {**os.environ, "PYTHONPATH": str(tree), "RANGESCALE_CACHE": frame_cache_root}
     cmd = [sys.executable, "-m", "harness", "run", str(toml), "--out", str(out),
            "--workers", "1", "--quiet"]
-    subprocess.run(cmd, check=True, env=env, cwd=tree, timeout=300, capture_output=True)
+    subprocess.run(cmd, check=True, env=env, cwd=tree, timeout=PROCESS_S, capture_output=True)
     first = json.loads((out / "manifest.json").read_text())
     a = pd.read_csv(out / "results.csv")
     detectors = tree / "rangescale" / "detectors.py"
@@ -114,7 +115,7 @@ def test_results_follow_the_code(tmp_path, frame_cache_root):
     edited = text.replace(old, '"high_quantile": 0.995,', 1)
     assert edited != text
     detectors.write_text(edited)
-    subprocess.run(cmd, check=True, env=env, cwd=tree, timeout=300, capture_output=True)
+    subprocess.run(cmd, check=True, env=env, cwd=tree, timeout=PROCESS_S, capture_output=True)
     second = json.loads((out / "manifest.json").read_text())
     b = pd.read_csv(out / "results.csv")
     assert second["code"]["digest"] != first["code"]["digest"]
@@ -157,21 +158,21 @@ def test_a_signal_stops_every_worker_and_keeps_finished_tasks(tmp_path, frame_ca
     env = {**os.environ, "RANGESCALE_CACHE": frame_cache_root}
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env=env, start_new_session=True)
-    deadline = time.time() + 180
+    deadline = time.time() + FIRST_TASK_S
     while time.time() < deadline and not list((out / "tasks").glob("*.json")):
         time.sleep(0.1)
     workers = _workers_of(proc.pid)
     assert workers, "the run had no worker processes"
     proc.send_signal(sig)  # the parent only, not its process group
-    _, err = proc.communicate(timeout=60)
+    _, err = proc.communicate(timeout=STOP_S)
     if sig != signal.SIGKILL:
         assert proc.returncode == 128 + sig, err
         assert "run the same command again to resume" in err and err.count("\n") == 1
-    _gone, alive = psutil.wait_procs(workers, timeout=15)
+    _gone, alive = psutil.wait_procs(workers, timeout=WORKER_EXIT_S)
     assert not alive, f"workers outlived the run: {alive}"
     kept = len(list((out / "tasks").glob("*.json")))
     assert kept >= 1
-    subprocess.run(cmd, check=True, env=env, timeout=300, capture_output=True)
+    subprocess.run(cmd, check=True, env=env, timeout=PROCESS_S, capture_output=True)
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["timings"]["tasks_reused"] >= kept - 1  # at most one was mid-write
     assert len(manifest["tasks"]["finished"]) == 6

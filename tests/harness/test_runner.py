@@ -13,6 +13,7 @@ import pytest
 import harness.runner as runner
 from harness.check import check, make_baseline
 from harness.runner import run_experiment
+from tests.limits import PROCESS_S, SHORT_S
 
 TINY = """
 include = "table1.toml"
@@ -108,7 +109,7 @@ def test_killed_run_resumes_without_recomputing(tiny, tmp_path):
     proc.wait()
     finished = len(list((run_dir / "tasks").glob("*.json")))
     assert 1 <= finished
-    subprocess.run(cmd, check=True, timeout=300)
+    subprocess.run(cmd, check=True, timeout=PROCESS_S)
     manifest = json.loads((run_dir / "manifest.json").read_text())
     assert manifest["timings"]["tasks_reused"] == finished
     assert manifest["timings"]["tasks_run"] == 3 - finished
@@ -139,6 +140,6 @@ def test_check_passes_on_its_baseline_and_fails_when_degraded(tiny, tmp_path):
 
 def test_unknown_experiment_lists_shipped(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "harness", "run", "tabel1", "--out",
-                           str(tmp_path)], capture_output=True, text=True, timeout=60)
+                           str(tmp_path)], capture_output=True, text=True, timeout=SHORT_S)
     assert proc.returncode == 2
     assert "did you mean 'table1'" in proc.stderr and proc.stderr.count("\n") == 1

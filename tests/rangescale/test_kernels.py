@@ -1,4 +1,6 @@
-"""The compiled loops against the numpy / OpenCV code they stand for, bit for bit."""
+"""The compiled loops against the numpy / OpenCV code they stand for: bit for bit against
+numpy formulas (whose arithmetic is the same on every CPU), and within a stated tolerance
+against OpenCV (whose AVX2 and SSE code round differently)."""
 
 import cv2
 import numba
@@ -18,9 +20,31 @@ def _bilinear_points(m, x, y, out):
             out[i, j] = K._bilinear(m, x[i, j], y[i, j])
 
 
+def _fma(a, b, c):
+    # One rounding of a * b + c, through float64: the product of two float32 is exact
+    # there, and the sum's double rounding differs from a single one about once in 2**29.
+    return (a.astype(np.float64) * b + c).astype(np.float32)
+
+
+def _remap(m, x, y):
+    # cv2.remap(m, x, y, INTER_LINEAR, borderMode=BORDER_REPLICATE) in numpy, with the
+    # FMA order of OpenCV's AVX2 code (the order the library's kernels follow).
+    h, w = m.shape
+    fx, fy = np.floor(x), np.floor(y)
+    x0 = np.clip(fx.astype(np.int64), 0, w - 1)
+    x1 = np.clip(fx.astype(np.int64) + 1, 0, w - 1)
+    y0 = np.clip(fy.astype(np.int64), 0, h - 1)
+    y1 = np.clip(fy.astype(np.int64) + 1, 0, h - 1)
+    a, b = x - fx, y - fy
+    p00, p01, p10, p11 = m[y0, x0], m[y0, x1], m[y1, x0], m[y1, x1]
+    v0 = _fma(a, p01 - p00, p00)
+    v1 = _fma(a, p11 - p10, p10)
+    return _fma(b, v1 - v0, v0)
+
+
 @pytest.mark.parametrize("shape", [(3, 3), (7, 31), (40, 97), (64, 130)])
-def test_bilinear_step_is_cv2_remap(rng, shape):
-    # Every width from the SIMD body to the scalar tail, points inside and past the border.
+def test_bilinear_step_is_the_remap_formula(rng, shape):
+    # Points inside and past the border, exactly on pixels too.
     h, w = shape
     for scale in (1e-3, 1.0, 1e3):
         m = (rng.random(shape) * scale).astype(np.float32)
@@ -29,23 +53,23 @@ def test_bilinear_step_is_cv2_remap(rng, shape):
         x[0, : min(w, 4)] = [0, w - 1, 0.5, w - 1.0][: min(w, 4)]  # exactly on pixels
         out = np.empty(shape, np.float32)
         _bilinear_points(m, x, y, out)
+        np.testing.assert_array_equal(out, _remap(m, x, y))
+        # OpenCV itself: the same to a few float32 ulps whatever its SIMD level.
         ref = cv2.remap(m, x, y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-        np.testing.assert_array_equal(out, ref)
+        np.testing.assert_allclose(out, ref, rtol=1e-6, atol=4e-7 * scale)
 
 
 def _remap_suppression(gx, gy, mag, mask=None):
     # The previous implementation written out: unit gradient, two full remaps.
     h, w = mag.shape
-    norm = cv2.magnitude(gx, gy)
+    norm = np.sqrt(gx * gx + gy * gy)
     inv = np.zeros_like(norm)
     np.divide(np.float32(1), norm, out=inv, where=norm > 0)
     ux, uy = gx * inv, gy * inv
     cols = np.arange(w, dtype=np.float32)[None, :]
     rows = np.arange(h, dtype=np.float32)[:, None]
-    fwd = cv2.remap(mag, cols + ux, rows + uy, cv2.INTER_LINEAR,
-                    borderMode=cv2.BORDER_REPLICATE)
-    bwd = cv2.remap(mag, cols - ux, rows - uy, cv2.INTER_LINEAR,
-                    borderMode=cv2.BORDER_REPLICATE)
+    fwd = _remap(mag, cols + ux, rows + uy)
+    bwd = _remap(mag, cols - ux, rows - uy)
     keep = (mag >= fwd) & (mag > bwd) & (mag > 0)
     keep[[0, -1], :] = keep[:, [0, -1]] = False
     return keep if mask is None else keep & mask

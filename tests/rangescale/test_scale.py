@@ -3,6 +3,7 @@ import pytest
 from scipy import ndimage as ndi
 
 from rangescale import ScaleBank, gaussian_gradient, scale_from_range, smooth
+from rangescale import _kernels as _compiled
 from rangescale.scale import filter_at
 
 
@@ -149,7 +150,9 @@ def _reference_responses(img, sigma, bank, kind):
     # The interpolation written out plainly (full arrays, no blocks): sum over levels of
     # lagrange weight * sigma_n * response, in float32 as the paper's formula reads.
     s = np.clip(sigma.astype(np.float32), bank.sigma_min, bank.sigma_max)
-    zf = np.log(s / np.float32(bank.sigma0)) / np.float32(np.log(bank.ratio))
+    # The logarithm is the library's own (test_log_is_numpys_within_an_ulp checks it).
+    zf = np.empty_like(s)
+    _compiled.log_ratio_of(s, np.float32(bank.sigma0), np.float32(np.log(bank.ratio)), zf)
     snapped = np.rint(zf)
     zf = np.where(np.abs(zf - snapped) < 1e-5, snapped, zf)
     k = np.clip(snapped, 1, bank.levels - 2)
@@ -162,6 +165,22 @@ def _reference_responses(img, sigma, bank, kind):
             w += np.where(k + off == n, lw, np.float32(0))
         out += (w * np.float32(s_n)) * filter_at(img, s_n, kind)
     return out
+
+
+def test_log_is_numpys_within_an_ulp():
+    # The compiled logarithm that picks the bank's levels, against numpy's in float64.
+    rng = np.random.default_rng(3)
+    x = np.exp(rng.uniform(np.log(0.3), np.log(1024.0), (200, 500))).astype(np.float32)
+    x[0, :6] = [1.0, 2.0, 0.5, 1024.0, np.sqrt(2), np.nextafter(np.sqrt(2), 2)]
+    out = np.empty_like(x)
+    _compiled.log_ratio_of(x, np.float32(1.0), np.float32(1.0), out)
+    ref = np.log(x.astype(np.float64))
+    ulp = np.abs(out - ref) / np.spacing(np.abs(ref).astype(np.float32))
+    assert ulp.max() <= 1.0
+    assert out[0, 0] == 0 and out[0, 1] == np.float32(np.log(2.0))
+    # The ratio's logarithm divides it, so that ratio 2 gives log2 exactly at powers of 2.
+    _compiled.log_ratio_of(x[:1, :4], np.float32(1.0), np.float32(np.log(2.0)), out[:1, :4])
+    assert out[0, :4].tolist() == [0.0, 1.0, -1.0, 10.0]
 
 
 @pytest.mark.parametrize("bank", [ScaleBank(), ScaleBank(0.5, 6, np.sqrt(2))])

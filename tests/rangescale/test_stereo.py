@@ -21,6 +21,7 @@ from rangescale.stereo import (
     stereo_match,
     stereo_metrics,
 )
+from tests.limits import PROCESS_S
 
 MAX_D = 64
 
@@ -211,7 +212,7 @@ def test_cold_compile_cache_works(tmp_path):
             "print(float(np.nanmedian(r.values)))")
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
-                         text=True, check=True, timeout=300)
+                         text=True, check=True, timeout=PROCESS_S)
     assert float(out.stdout) == pytest.approx(4.0, abs=0.1)
     assert any(tmp_path.rglob("*.nbi"))  # the cache was written
 

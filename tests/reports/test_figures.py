@@ -26,6 +26,7 @@ from reports.figures import (
     fn_fp_figure,
     image_grid,
 )
+from tests.limits import SHORT_S
 
 ROOT = Path(__file__).resolve().parents[2]
 #: The methods of a Table 1 run, in the report's order.
@@ -99,7 +100,7 @@ def test_importing_and_drawing_leaves_pyplot_and_the_backend_alone():
         "'matplotlib.pyplot' in sys.modules)\n")
     env = {**os.environ, "MPLBACKEND": "svg", "PYTHONPATH": str(ROOT)}
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
-                         text=True, check=True, timeout=120).stdout.split()
+                         text=True, check=True, timeout=SHORT_S).stdout.split()
     assert out == ["svg", "svg", "False"], out
 
 

@@ -16,6 +16,7 @@ import pandas as pd
 import pytest
 
 from reports.html import PNG_SIGNATURE, comparison_html, run_crops, run_html, write_run_html
+from tests.limits import SHORT_S
 
 VOID = {"img", "meta", "br", "hr", "link", "input", "source", "wbr"}
 DATA_PNG = "data:image/png;base64,"
@@ -521,7 +522,7 @@ def _screenshot(page: Path, tmp_path: Path) -> np.ndarray:
                     "--disable-component-update", "--disable-sync",
                     f"--user-data-dir={profile}", f"--screenshot={shot}",
                     "--window-size=1280,2000", page.resolve().as_uri()],
-                   check=True, capture_output=True, timeout=120)
+                   check=True, capture_output=True, timeout=SHORT_S)
     image = cv2.imread(str(shot), cv2.IMREAD_COLOR)
     assert image is not None, "no screenshot"
     return image

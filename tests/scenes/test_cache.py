@@ -14,6 +14,7 @@ import pytest
 from scenes.cache import FrameCache
 from scenes.frame import ARRAYS, DERIVED, Frame
 from scenes.spec import SceneSpec
+from tests.limits import SHORT_S
 
 
 class FakeRenderer:
@@ -135,7 +136,7 @@ def test_the_cache_command_reports_verifies_and_clears(tmp_path):
     def harness(*args):
         return subprocess.run([sys.executable, "-m", "harness", "cache", *args,
                                "--cache", str(tmp_path)], capture_output=True, text=True,
-                              timeout=120)
+                              timeout=SHORT_S)
 
     info = harness("info")
     assert info.returncode == 0 and "frames              2" in info.stdout

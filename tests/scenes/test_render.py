@@ -148,3 +148,21 @@ def test_dotplane_has_albedo_edges_on_dot_boundaries():
 def test_bad_input(make, match):
     with pytest.raises(ValueError, match=match):
         make()
+
+
+def test_every_frame_is_sunlit(frame_cache_root):
+    # Half the frames were once lit by the sky alone (the sun's pose was a reflection):
+    # their ground rendered at a third of the brightness their sun would give. Flat
+    # ground's brightness over the irradiance its sun and sky give it must agree across
+    # frames to within the albedo field's and the shading model's spread (28 % seen).
+    cache = frame_cache(frame_cache_root)
+    ratios = []
+    for spec in family_specs("table1", 6, seed=0):  # the table1-ci frames
+        f = cache.get(spec)
+        ground = (f.instance == render_mod.TERRAIN_ID) & (f.range < 20)
+        up = -render_mod.sun_direction(spec)[2]
+        irradiance = (render_mod.SUN_INTENSITY * up + render_mod.SKY_INTENSITY
+                      + render_mod.AMBIENT_RGB[0])
+        ratios.append(float(np.median(f.left[ground])) / irradiance)
+    # A frame lit by the sky alone would sit at 1.4 / 3.6 of its predicted brightness.
+    assert max(ratios) / min(ratios) < 1.5, ratios

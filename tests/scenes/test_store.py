@@ -13,6 +13,7 @@ import pytest
 import scenes.fingerprint as fp
 import scenes.textures as textures
 from scenes.store import atomic_write_text, cached_array, memo_key
+from tests.limits import SHORT_S
 
 
 @pytest.fixture
@@ -114,5 +115,5 @@ def test_numpy_alias_exists_after_importing_the_gl_door():
     # pyrender 0.1.45 needs np.infty, which numpy 2 removed; the shim must survive lint.
     code = "import numpy as np; import scenes.gl; assert np.infty == np.inf; print('ok')"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         timeout=60, env={**os.environ, "PYTHONPATH": os.getcwd()})
+                         timeout=SHORT_S, env={**os.environ, "PYTHONPATH": os.getcwd()})
     assert out.stdout.strip() == "ok", out.stderr

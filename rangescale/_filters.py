@@ -1,0 +1,160 @@
+"""Compiled separable correlation, the 5-point Laplacian and the gradient norm, in float32.
+
+These replace ``cv2.sepFilter2D``, ``cv2.GaussianBlur``, ``cv2.Laplacian`` and
+``cv2.magnitude``, whose bits depend on the CPU: OpenCV dispatches them to AVX2 or AVX-512
+code that fuses multiplies and adds where its SSE code does not, and hands some to IPP,
+whose result also depends on the arrays' alignment in memory (``cv2.magnitude`` of the
+same input gave two answers on one machine, by where the output happened to lie). Here
+every output value is the same sequence of IEEE operations on every CPU: products and
+sums in a fixed order, each fused multiply-add an explicit, correctly rounded
+``llvm.fma.f32``, and no ``fastmath`` (which would let the compiler reorder sums by the
+vector width). The loops still vectorise: the innermost loop runs along an image row, so
+that each vector lane does one pixel's arithmetic.
+
+Correlation (not convolution: kernels are not flipped), as ``cv2.sepFilter2D`` and
+``scipy.ndimage.correlate1d`` do. Border codes are OpenCV's: 0 constant (zero),
+1 replicate, 2 reflect (``cba|abc``), 4 reflect-101 (``cb|abc``).
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from rangescale._kernels import _fma
+
+_JIT = {"cache": True, "nogil": True}
+
+#: Kernel symmetries: ``k[r + t]`` equal to, or minus, ``k[r - t]`` lets one product
+#: serve both taps.
+GENERAL, SYMMETRIC, ANTISYMMETRIC = 0, 1, -1
+
+
+def symmetry(k: NDArray[np.float32]) -> int:
+    """:data:`SYMMETRIC`, :data:`ANTISYMMETRIC` or :data:`GENERAL` for an odd-length
+    kernel, exactly (float32 equality)."""
+    if k.size % 2 and np.array_equal(k, k[::-1]):
+        return SYMMETRIC
+    if k.size % 2 and np.array_equal(k, -k[::-1]):
+        return ANTISYMMETRIC
+    return GENERAL
+
+
+@numba.njit(inline="always")
+def _source(p, n, border):
+    """Index of the sample that position ``p`` of a line of ``n`` reads (-1: zero)."""
+    if 0 <= p < n:
+        return p
+    if border == 0:
+        return -1
+    if border == 1 or n == 1:
+        return 0 if p < 0 else n - 1
+    # Reflections repeat for kernels wider than the line (OpenCV's borderInterpolate).
+    while p < 0 or p >= n:
+        if border == 2:
+            p = -p - 1 if p < 0 else 2 * n - p - 1
+        else:
+            p = -p if p < 0 else 2 * n - p - 2
+    return p
+
+
+@numba.njit(inline="always")
+def _line(k, sym, buf, out):
+    """``out[j] = sum_t k[t] buf[j + t]``: the centre tap first, then the pairs
+    ``t = r +- s`` for ``s = 1 .. r`` (their sum or difference times ``k[r + s]`` when
+    the kernel is (anti)symmetric), each step one FMA. ``buf`` holds the padded line.
+    The taps are read through slices, so that every index is a loop counter from 0 and
+    numba needs no negative-index test (which would stop the loads vectorising)."""
+    r = k.size // 2
+    w = out.size
+    mid = buf[r:r + w]
+    kc = k[r]
+    for j in range(w):
+        out[j] = kc * mid[j]
+    for s in range(1, r + 1):
+        right = buf[r + s:r + s + w]
+        left = buf[r - s:r - s + w]
+        ka = k[r + s]
+        if sym == 1:
+            for j in range(w):
+                out[j] = _fma(ka, right[j] + left[j], out[j])
+        elif sym == -1:
+            for j in range(w):
+                out[j] = _fma(ka, right[j] - left[j], out[j])
+        else:
+            kb = k[r - s]
+            for j in range(w):
+                out[j] = _fma(kb, left[j], _fma(ka, right[j], out[j]))
+
+
+@numba.njit(**_JIT)
+def sep_filter(src, kx, sx, ky, sy, border, tmp, out):  # pragma: no cover - compiled
+    """``out`` = ``src`` (H, W) correlated along rows with ``kx`` and then along columns
+    with ``ky`` (odd lengths; ``sx``/``sy`` their :func:`symmetry`). ``tmp`` (H, W) float32
+    is scratch; ``out`` may not alias ``src``."""
+    h, w = src.shape
+    rx = kx.size // 2
+    ry = ky.size // 2
+    buf = np.empty(w + 2 * rx, np.float32)
+    cols = np.empty(w + 2 * rx, np.int64)
+    for p in range(w + 2 * rx):
+        cols[p] = _source(p - rx, w, border)
+    for i in range(h):
+        row = src[i]
+        for p in range(w + 2 * rx):
+            c = cols[p]
+            buf[p] = row[c] if c >= 0 else np.float32(0.0)
+        _line(kx, sx, buf, tmp[i])
+    zero = np.zeros(w, np.float32)
+    kc = ky[ry]
+    for i in range(h):
+        o = out[i]
+        mid = tmp[i]
+        for j in range(w):
+            o[j] = kc * mid[j]
+        for s in range(1, ry + 1):
+            a = _source(i + s, h, border)
+            b = _source(i - s, h, border)
+            below = tmp[a] if a >= 0 else zero
+            above = tmp[b] if b >= 0 else zero
+            ka = ky[ry + s]
+            kb = ky[ry - s]
+            if sy == 1:
+                for j in range(w):
+                    o[j] = _fma(ka, below[j] + above[j], o[j])
+            elif sy == -1:
+                for j in range(w):
+                    o[j] = _fma(ka, below[j] - above[j], o[j])
+            else:
+                for j in range(w):
+                    o[j] = _fma(kb, above[j], _fma(ka, below[j], o[j]))
+
+
+@numba.njit(**_JIT)
+def laplacian(src, out):  # pragma: no cover - compiled
+    """``out = (up + down) + (left + right) - 4 centre``, the border replicated."""
+    h, w = src.shape
+    four = np.float32(4.0)
+    for i in range(h):
+        up = src[max(i - 1, 0)]
+        mid = src[i]
+        dn = src[min(i + 1, h - 1)]
+        o = out[i]
+        for j in range(w):
+            left = mid[max(j - 1, 0)]
+            right = mid[min(j + 1, w - 1)]
+            o[j] = ((up[j] + dn[j]) + (left + right)) - four * mid[j]
+
+
+@numba.njit(**_JIT)
+def hypot(gx, gy, out):  # pragma: no cover - compiled
+    """``out = sqrt(gx * gx + gy * gy)`` in float32, two products and one sum rounded
+    apart (not fused), element by element; ``out`` may be ``gx`` or ``gy``."""
+    a = gx.reshape(-1)
+    b = gy.reshape(-1)
+    o = out.reshape(-1)
+    for p in range(o.size):
+        x = a[p]
+        y = b[p]
+        o[p] = np.sqrt(x * x + y * y)
