@@ -67,6 +67,7 @@ from rangescale.baselines import BASELINES
 from rangescale.holes import HOLE_MODELS
 from rangescale.ordnance import Cues
 from scenes.families import FAMILIES, TABLE1_RANGES
+from scenes.spec import RenderSpec
 
 EXPERIMENTS_DIR = Path(__file__).parent / "experiments"
 Kind = Literal["recognition", "edges", "corners", "salience", "holes"]
@@ -321,6 +322,11 @@ class _Scenes(_Table):
         return self
 
 
+class _Render(_Table):
+    anisotropy: Literal[1, 2, 4, 8, 16] | None = None
+    multisample: bool | None = None
+
+
 class _Bank(_Table):
     sigma0: PosFloat | None = None
     levels: Annotated[int, Field(ge=3)] | None = None  # the parabola needs three scales
@@ -564,6 +570,7 @@ class _Experiment(_Table):
     kind: Kind
     description: str = ""
     scenes: _Scenes
+    render: _Render = _Render()
     pipeline: _Pipeline = _Pipeline()
     cues: _Cues
     methods: list[_Method]
@@ -778,7 +785,8 @@ _EVALUATION_FIELDS = frozenset(f.name for f in dataclasses.fields(Evaluation))
 #: Fields added after experiments had run, whose ``None`` (not set) is left out of
 #: :attr:`Experiment.config_hash`: a method's own threshold rule, the pipeline's absolute
 #: rule, the clutter levels.
-UNHASHED_WHEN_UNSET = frozenset({"high_quantile", "high_threshold", "low_ratio", "clutter"})
+UNHASHED_WHEN_UNSET = frozenset({"high_quantile", "high_threshold", "low_ratio", "clutter",
+                                 "render"})
 
 
 @dataclass(frozen=True)
@@ -804,6 +812,7 @@ class Experiment:
     raw: Mapping[str, Any]
     description: str = ""
     clutter: tuple[float, ...] | None = None
+    render: RenderSpec | None = None
 
     @property
     def seed(self) -> int:
@@ -819,9 +828,12 @@ class Experiment:
         families = self.family if isinstance(self.family, tuple) else (self.family,)
         counts = self.count if isinstance(self.count, tuple) else (self.count,)
         levels = [{}] if self.clutter is None else [{"clutter": c} for c in self.clutter]
-        return [s for seed in self.seeds for kw in levels
-                for f, c in zip(families, counts, strict=True)
-                for s in family_specs(f, c, seed, **kw)]
+        specs = [s for seed in self.seeds for kw in levels
+                 for f, c in zip(families, counts, strict=True)
+                 for s in family_specs(f, c, seed, **kw)]
+        if self.render is not None:  # the [render] table: an ablation of the sampling
+            specs = [dataclasses.replace(s, render=self.render) for s in specs]
+        return specs
 
     @property
     def config_hash(self) -> str:
@@ -1053,11 +1065,12 @@ def experiment_from_dict(data: Mapping[str, Any], *, source: str = "experiment",
         levels = sc.clutter if isinstance(sc.clutter, list) else [sc.clutter]
         clutter = tuple(float(c) for c in levels)
     evaluation = Evaluation.for_kind(model.kind, **model.evaluation.given())
+    render = RenderSpec(**model.render.given()) if model.render.given() else None
     return Experiment(
         name=model.name, version=model.version, kind=model.kind, family=family,
         count=count, seeds=all_seeds, pipeline=pipeline, methods=tuple(methods),
         metrics=FrozenDict(model.metrics), evaluation=evaluation, raw=_freeze(data),
-        description=model.description, clutter=clutter)
+        description=model.description, clutter=clutter, render=render)
 
 
 def resolve_bank(keys: Mapping[str, Any], *, family: str | tuple[str, ...],

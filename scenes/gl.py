@@ -140,6 +140,63 @@ def add_node(scene, obj, pose=None):
     return node
 
 
+#: GL_EXT_texture_filter_anisotropic's enums.
+_GL_TEXTURE_MAX_ANISOTROPY = 0x84FE
+_GL_MAX_TEXTURE_MAX_ANISOTROPY = 0x84FF
+
+
+def texture(pyrender, *, anisotropy: int = 1, **kwargs):
+    """A ``pyrender.Texture(**kwargs)`` filtered anisotropically, with up to
+    ``anisotropy`` samples along a pixel's footprint (at most what the driver offers;
+    llvmpipe offers 16). With 1 it is pyrender's own isotropic trilinear texture."""
+    if anisotropy <= 1:
+        return pyrender.Texture(**kwargs)
+    return _anisotropic_class(pyrender)(anisotropy=anisotropy, **kwargs)
+
+
+_ANISOTROPIC: dict[int, type] = {}
+
+
+def _anisotropic_class(pyrender) -> type:
+    cls = _ANISOTROPIC.get(id(pyrender))
+    if cls is None:
+        class AnisotropicTexture(pyrender.Texture):
+            """pyrender's texture with the anisotropy level set when it is uploaded."""
+
+            def __init__(self, *, anisotropy: int, **kwargs):
+                super().__init__(**kwargs)
+                self.anisotropy = anisotropy
+
+            def _add_to_context(self):
+                super()._add_to_context()
+                from OpenGL import GL
+
+                most = float(GL.glGetFloatv(_GL_MAX_TEXTURE_MAX_ANISOTROPY))
+                GL.glBindTexture(self.tex_type, self._texid)
+                GL.glTexParameterf(self.tex_type, _GL_TEXTURE_MAX_ANISOTROPY,
+                                   min(float(self.anisotropy), most))
+                GL.glBindTexture(self.tex_type, 0)
+
+        cls = _ANISOTROPIC[id(pyrender)] = AnisotropicTexture
+    return cls
+
+
+def render_multisampled(renderer, scene, flags):
+    """``renderer.render(scene, flags)`` drawn into pyrender's 4x multisampled framebuffer
+    and resolved (edges anti-aliased; colour only: a resolved depth or alpha is a blend).
+
+    pyrender uses that framebuffer only where it believes the platform has framebuffers,
+    which it does not for OSMesa, though Mesa's OSMesa contexts do; it is told so for
+    this one call.
+    """
+    platform = renderer._platform
+    platform.supports_framebuffers = lambda: True
+    try:
+        return renderer.render(scene, flags)
+    finally:
+        del platform.supports_framebuffers  # back to the class's answer
+
+
 def split_alpha(renderer, colour: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """RGB and alpha of the pass just drawn. pyrender returns RGBA when it renders into
     its own framebuffer (EGL); on OSMesa it reads RGB only, so the alpha is read here."""

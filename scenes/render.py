@@ -32,7 +32,15 @@ from scipy import ndimage as ndi
 
 from rangescale.camera import PinholeCamera
 from scenes.frame import Frame, with_derived
-from scenes.gl import add_node, check_pose, load_pyrender, open_renderer, split_alpha
+from scenes.gl import (
+    add_node,
+    check_pose,
+    load_pyrender,
+    open_renderer,
+    render_multisampled,
+    split_alpha,
+    texture,
+)
 from scenes.meshes import (
     ORDNANCE_PRESETS,
     Heightfield,
@@ -230,15 +238,17 @@ def _release_renderer() -> None:
 
 
 @lru_cache(maxsize=8)
-def _texture(kind: str, variant: int, dot_radius: float = 0.0):
+def _texture(kind: str, variant: int, dot_radius: float = 0.0, anisotropy: int = 1):
     """pyrender Texture objects, cached so that the GL upload happens once per process.
     The dot texture carries the dot labels in its alpha (the shader passes the texture's
     alpha to the output untouched, and colour does not depend on it)."""
     pyrender = load_pyrender()
     if kind == "gravel":
-        return pyrender.Texture(source=gravel_texture(variant), source_channels="RGB")
+        return texture(pyrender, anisotropy=anisotropy, source=gravel_texture(variant),
+                       source_channels="RGB")
     albedo, label = dot_texture(dot_radius, DOT_TILE_M, variant=variant)
-    return pyrender.Texture(source=np.dstack([albedo, label]), source_channels="RGBA")
+    return texture(pyrender, anisotropy=anisotropy, source=np.dstack([albedo, label]),
+                   source_channels="RGBA")
 
 
 def _material(pyrender, colour=(1.0, 1.0, 1.0), texture=None, roughness=1.0, alpha=1.0):
@@ -639,9 +649,11 @@ def _add_terrain(pyrender, scene, spec: SceneSpec, relief: Heightfield, alpha: f
                                                  ALBEDO_WAVES, ALBEDO_WAVELENGTHS_M,
                                                  beta=ALBEDO_BETA)
                         if gravel else None, albedo_sd=ALBEDO_FIELD_SD)
-    texture = _texture("gravel", variant) if gravel else _texture("dots", 0, spec.dot_radius)
+    aniso = spec.render.anisotropy
+    tex = (_texture("gravel", variant, anisotropy=aniso) if gravel
+           else _texture("dots", 0, spec.dot_radius, anisotropy=aniso))
     return add_node(scene, pyrender.Mesh([_primitive(
-        pyrender, mesh.vertices, mesh.faces, _material(pyrender, texture=texture, alpha=alpha),
+        pyrender, mesh.vertices, mesh.faces, _material(pyrender, texture=tex, alpha=alpha),
         uv=mesh.visual.uv, gain=mesh.metadata.get("vertex_gain"))]))
 
 
@@ -708,21 +720,37 @@ class _Views:
     segmentation: NDArray[np.uint8] | None  # SEG pass colours, when one was drawn
 
 
-def _render_views(stage: _Stage, rig: VehicleRig, timings: dict | None = None) -> _Views:
-    """Draw the passes; ``timings`` (when given) receives each pass's seconds."""
+def _render_views(stage: _Stage, rig: VehicleRig, timings: dict | None = None, *,
+                  multisample: bool = False) -> _Views:
+    """Draw the passes; ``timings`` (when given) receives each pass's seconds.
+
+    Ground truth (depth, the instance ids in the alpha, the segmentation) always comes
+    from passes without multisampling, exact at the pixel centres. With ``multisample``
+    the colour of each view is drawn once more, multisampled.
+    """
     pyrender = load_pyrender()
+    flags = pyrender.RenderFlags
     scene, cam = stage.scene, stage.camera
     r = _get_renderer(rig.camera.width, rig.camera.height)
     with _timed(timings, "pass: left colour+depth"):
-        left_rgba, left_depth = r.render(scene, pyrender.RenderFlags.RGBA)
+        left_rgba, left_depth = r.render(scene, flags.RGBA)
         left_rgb, left_alpha = split_alpha(r, left_rgba)
     segmentation = None
     if stage.needs_segmentation:
         with _timed(timings, "pass: left segmentation"):
-            segmentation, _ = r.render(scene, pyrender.RenderFlags.SEG, stage.seg_map)
+            segmentation, _ = r.render(scene, flags.SEG, stage.seg_map)
+    if multisample:
+        with _timed(timings, "pass: left colour, multisampled"):
+            left_rgb, _ = render_multisampled(r, scene, flags.NONE)
     scene.set_pose(cam, check_pose(rig.gl_pose(right=True), "right camera pose"))
-    with _timed(timings, "pass: right colour+depth"):
-        right_rgb, right_depth = r.render(scene)
+    if multisample:
+        with _timed(timings, "pass: right depth"):
+            right_depth = r.render(scene, flags.DEPTH_ONLY)
+        with _timed(timings, "pass: right colour, multisampled"):
+            right_rgb, _ = render_multisampled(r, scene, flags.NONE)
+    else:
+        with _timed(timings, "pass: right colour+depth"):
+            right_rgb, right_depth = r.render(scene)
     return _Views(left_rgb, left_depth, left_alpha, right_rgb, right_depth, segmentation)
 
 
@@ -914,7 +942,7 @@ def render(spec: SceneSpec, *, timings: dict[str, float] | None = None) -> Frame
         placed, clutter = _place_objects(spec, rig, relief)
     with _timed(timings, "build scene"):
         stage = _build_stage(spec, rig, relief, placed, clutter)
-    views = _render_views(stage, rig, timings)
+    views = _render_views(stage, rig, timings, multisample=spec.render.multisample)
     RENDER_COUNT += 1
     with _timed(timings, "ground truth"):
         arrays = _ground_truth(spec, rig, views, stage.alpha_ids)

@@ -19,7 +19,7 @@ from rangescale.camera import _finite, _integer
 from scenes.terrain import DEFAULT_CLUTTER, check_clutter
 
 #: Bumped whenever rendering changes what a spec produces; part of every cache key.
-RENDERER_VERSION = "4"
+RENDERER_VERSION = "5"
 
 
 def _number(spec, name: str, *, low: float = 0.0, allow_low: bool = False) -> None:
@@ -105,6 +105,46 @@ class NoiseSpec:
             _number(self, f.name, allow_low=True)
 
 
+#: Anisotropic filtering levels a RenderSpec may ask for (1 is isotropic trilinear).
+ANISOTROPY_LEVELS = (1, 2, 4, 8, 16)
+
+
+@dataclass(frozen=True)
+class RenderSpec:
+    """How the renderer samples the scene: like a camera, not a texture sampler.
+
+    ``multisample``: colour drawn with 4x multisampling, so that silhouettes are
+    anti-aliased (a 6-pixel item far away no longer has jagged sides); textures are
+    still sampled once per pixel, and ground truth is always drawn without it, exact at
+    the pixel centres. On by default.
+
+    ``anisotropy``: the most texture samples along a pixel's footprint (GL's anisotropic
+    filtering, up to 16 on llvmpipe). With 1 (isotropic trilinear mipmaps, the default)
+    the grazing ground far ahead is blurred across the rows to the footprint's long axis.
+    It is off by default because llvmpipe (Mesa 22.3) makes every textured pass four to
+    five times slower with it (a default frame 0.26 -> 1.3 s), and with multisampling
+    too it does not finish a frame in minutes: the two cannot be combined here. Within
+    the study's 4-30 m, multisampling alone gives the matcher as much of the ground as
+    anisotropic filtering alone (see the README); the far horizon and the texture's
+    horizontal detail are what it leaves blurred.
+    """
+
+    anisotropy: int = 1
+    multisample: bool = True
+
+    def __post_init__(self) -> None:
+        v = _integer(self.anisotropy, "anisotropy")
+        if v not in ANISOTROPY_LEVELS:
+            raise ValueError(f"`anisotropy` must be one of {list(ANISOTROPY_LEVELS)}, got "
+                             f"{self.anisotropy!r}")
+        object.__setattr__(self, "anisotropy", v)
+        if not isinstance(self.multisample, bool):
+            raise TypeError(f"`multisample` must be true or false, got {self.multisample!r}")
+        if v > 1 and self.multisample:
+            raise ValueError(f"`anisotropy` = {v} with `multisample`: llvmpipe does not finish "
+                             "such a frame in minutes; turn one of them off")
+
+
 @dataclass(frozen=True)
 class ObjectSpec:
     """One object placed on the terrain.
@@ -167,6 +207,8 @@ class SceneSpec:
     seed : int
         Seed of every random choice in the frame (texture placement, relief, noise, ...).
     rig, noise : RigSpec, NoiseSpec
+    render : RenderSpec
+        How the renderer samples (anisotropic filtering, multisampling).
     objects : tuple of ObjectSpec
     relief : float
         Amplitude in metres of the terrain's gentle relief.
@@ -201,6 +243,7 @@ class SceneSpec:
     warp: float = 0.0
     rocks: int = 0
     clutter: float = DEFAULT_CLUTTER
+    render: RenderSpec = field(default_factory=RenderSpec)
     name: str = ""
 
     def __post_init__(self) -> None:
@@ -215,7 +258,7 @@ class SceneSpec:
         # A float, so that 0 and 0.0 hash alike.
         object.__setattr__(self, "clutter", check_clutter(self.clutter))
         _string(self, "name")
-        for name, cls in (("rig", RigSpec), ("noise", NoiseSpec)):
+        for name, cls in (("rig", RigSpec), ("noise", NoiseSpec), ("render", RenderSpec)):
             if not isinstance(getattr(self, name), cls):
                 raise TypeError(f"`{name}` must be a {cls.__name__}, got "
                                 f"{type(getattr(self, name)).__name__}")
@@ -234,6 +277,7 @@ class SceneSpec:
         d = dict(_mapping(data, "data"))
         d["rig"] = RigSpec(**_mapping(d.get("rig", {}), "rig"))
         d["noise"] = NoiseSpec(**_mapping(d.get("noise", {}), "noise"))
+        d["render"] = RenderSpec(**_mapping(d.get("render", {}), "render"))
         objects = d.get("objects", ())
         if not isinstance(objects, list | tuple):
             raise TypeError(f"`objects` must be a list of dicts, got {type(objects).__name__}")

@@ -1,6 +1,7 @@
 """The named steps of scenes.render and the rig's ground geometry, each against an
 independent computation (brute force, the library it replaces, or an analytic value)."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -8,6 +9,7 @@ import pytest
 import trimesh
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
+from scipy import ndimage as ndi
 
 import scenes.render as R
 from scenes import NoiseSpec, ObjectSpec, RigSpec, SceneSpec, family_specs
@@ -22,7 +24,7 @@ from scenes.meshes import (
     vertex_normals,
 )
 from scenes.rig import build_rig
-from scenes.spec import substream
+from scenes.spec import RenderSpec, substream
 
 SMALL_RIG = RigSpec(width=200, height_px=150, fx=190.0)
 BOMB = ORDNANCE_PRESETS[TABLE1_PRESET]
@@ -249,7 +251,31 @@ def test_in_view_is_the_image_rectangle_less_the_margin():
 
 def test_timings_name_every_step_and_pass():
     timings = {}
-    R.render(family_specs("table1", 1, seed=2)[0], timings=timings)
-    assert set(timings) == {"place objects", "build scene", "pass: left colour+depth",
-                            "pass: right colour+depth", "ground truth"}
+    spec = family_specs("table1", 1, seed=2)[0]
+    R.render(spec, timings=timings)
+    steps = {"place objects", "build scene", "pass: left colour+depth", "ground truth"}
+    assert set(timings) == steps | {"pass: left colour, multisampled", "pass: right depth",
+                                    "pass: right colour, multisampled"}
     assert all(t > 0 for t in timings.values())
+    plain = {}
+    R.render(dataclasses.replace(spec, render=RenderSpec(multisample=False)), timings=plain)
+    assert set(plain) == steps | {"pass: right colour+depth"}
+
+
+def test_multisampling_changes_colour_at_silhouettes_only():
+    # Ground truth is drawn without it, so it is the same bytes with and without; colour
+    # differs where a pixel's samples see different surfaces (a silhouette).
+    spec = SceneSpec("ordnance", 11, noise=NoiseSpec(0.0, 0.0, 0.0), relief=0.0,
+                     clutter=0.0, objects=(ObjectSpec("ordnance", 1.9, 0.23, 8.0, 0.0, 90.0,
+                                                      "small_bomb"),))
+    ms = R.render(spec)
+    flat = R.render(dataclasses.replace(spec, render=RenderSpec(multisample=False)))
+    for name in ("depth", "instance", "range", "disparity", "valid"):
+        np.testing.assert_array_equal(ms.arrays[name], flat.arrays[name], err_msg=name)
+    changed = np.abs(ms.left_rgb.astype(int) - flat.left_rgb.astype(int)).max(-1) > 8
+    item = ms.instance == 2
+    boundary = item ^ ndi.binary_erosion(item)
+    near_boundary = ndi.binary_dilation(boundary, iterations=1)
+    assert changed[near_boundary].mean() > 0.3  # the silhouette is smoothed
+    ground = ~ndi.binary_dilation(item, iterations=3) & (ms.instance > 0)
+    assert changed[ground].mean() < 0.001  # the textured ground is not
