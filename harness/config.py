@@ -5,8 +5,14 @@ everything else (arrays such as ``[[methods]]`` too) replaces. Shipped experimen
 ``harness/experiments/``. The tables of an experiment:
 
 ``[scenes]``      family (or families), count (or counts), seed (or seeds), and the
-                  clutter level (or levels) passed to the family as ``clutter=``
-``[pipeline]``    range source, hole filling, stereo matcher, the default threshold rule
+                  clutter level (or levels) passed to the family as ``clutter=``; or
+                  ``source = "files"`` and ``dir``, a folder of real rectified pairs
+                  (Middlebury 2014 or KITTI 2015 layout; edge and corner kinds only,
+                  without ground truth: family, count and clutter are then unused)
+``[pipeline]``    range source (``"stereo"``, ``"truth"``, or ``"disparity-files"``:
+                  an outside matcher's files in ``disparity_dir``, computed on the set
+                  ``harness export`` wrote to ``export_dir``), hole filling, stereo
+                  matcher, the default threshold rule
                   (``high_quantile`` or the absolute ``high_threshold``, ``low_ratio``),
                   scale bank (explicit, or ``"cover"``: see :func:`resolve_bank`)
 ``[cues]``        the sought body (length and diameter, always given) and the recognizer's
@@ -33,7 +39,9 @@ so each default is defined once, in its dataclass.
 Paths are confined (issue 13): an experiment's ``name`` is a plain identifier, so that its
 run folder ``runs/NAME-sSEED`` stays inside ``runs/``; an ``include`` resolves inside the
 including file's folder or to a shipped experiment by name, never to an absolute path or
-through ``..``. Only the experiment given on the command line may be any path.
+through ``..``. Only the experiment given on the command line may be any path. The
+folders of ``[scenes] dir``, ``[pipeline] disparity_dir`` and ``export_dir`` are data,
+not experiments: any path, relative to the working folder, resolved when loaded.
 """
 
 from __future__ import annotations
@@ -71,6 +79,10 @@ from scenes.families import FAMILIES, TABLE1_RANGES
 EXPERIMENTS_DIR = Path(__file__).parent / "experiments"
 Kind = Literal["recognition", "edges", "corners", "salience", "holes"]
 KINDS: tuple[str, ...] = get_args(Kind)
+#: The kinds that run on real pairs (``[scenes] source = "files"``): no ground truth.
+FILE_KINDS = ("edges", "corners")
+#: The ``family`` of an experiment whose pairs are files.
+FILES_FAMILY = "files"
 
 #: Range bands (metres, band edges) of each experiment kind when ``[evaluation]`` gives
 #: none: the frames' span of ranges cut where the paper's figures cut it.
@@ -262,11 +274,13 @@ class _Table(BaseModel):
 
 
 class _Scenes(_Table):
-    family: Any
-    count: Any
+    family: Any = None
+    count: Any = None
     seed: Annotated[int, Field(ge=0)] | None = None
     seeds: Any = None
     clutter: Any = None
+    source: Literal["render", "files"] | None = None
+    dir: Annotated[str, Field(min_length=1)] | None = None
 
     @field_validator("clutter")
     @classmethod
@@ -307,6 +321,19 @@ class _Scenes(_Table):
     def _agree(self) -> _Scenes:
         if self.seed is not None and self.seeds is not None:
             raise ValueError("give `seed` or `seeds`, not both")
+        if self.source == "files":
+            if self.dir is None:
+                raise ValueError("`source` = 'files' needs `dir`, the folder of rectified "
+                                 "pairs")
+            if self.seeds is not None and len(_seeds_from(self.seeds)) > 1:
+                raise ValueError(f"a folder of pairs has no seeds to vary; give one "
+                                 f"`seed` at most, got seeds = {self.seeds!r}")
+            return self  # family, count and clutter (an included file's) are unused
+        if self.dir is not None:
+            raise ValueError(f"`dir` = {self.dir!r} is read only with `source` = 'files'")
+        for key in ("family", "count"):
+            if getattr(self, key) is None:
+                raise ValueError(f"`{key}`: missing (required unless `source` = 'files')")
         if self.clutter is not None:
             names = self.family if isinstance(self.family, list) else [self.family]
             for n in names:
@@ -369,7 +396,9 @@ def _one_high(table: Any, where: str) -> None:
 
 
 class _Pipeline(_Table):
-    range_source: Literal["stereo", "truth"] | None = None
+    range_source: Literal["stereo", "truth", "disparity-files"] | None = None
+    disparity_dir: Annotated[str, Field(min_length=1)] | None = None
+    export_dir: Annotated[str, Field(min_length=1)] | None = None
     fill: str | None = None
     matcher: str | None = None
     max_disparity: PosInt | None = None
@@ -393,6 +422,16 @@ class _Pipeline(_Table):
     @model_validator(mode="after")
     def _rule(self) -> _Pipeline:
         _one_high(self, "[pipeline]")
+        files = self.range_source == "disparity-files"
+        if files and self.disparity_dir is None:
+            raise ValueError("`range_source` = 'disparity-files' needs `disparity_dir`, the "
+                             "folder of the matcher's disparity files")
+        if not files:
+            given = [k for k in ("disparity_dir", "export_dir") if getattr(self, k) is not None]
+            if given:
+                raise ValueError(f"`{given[0]}` is read only with `range_source` = "
+                                 f"'disparity-files', got range_source = "
+                                 f"{self.range_source or 'stereo'!r}")
         return self
 
     @field_validator("fill")
@@ -699,6 +738,20 @@ def _cross_checks(model: _Experiment) -> list[tuple[tuple, str]]:
         if m.baseline is not None and model.kind != "edges":
             issues.append((("methods", j, "baseline"), "classical baselines give edge maps "
                            f"only, for edge experiments; not for kind {model.kind!r}"))
+    files = model.scenes.source == "files"
+    if files and model.kind not in FILE_KINDS:
+        issues.append((("scenes", "source"), f"real pairs have no ground truth to score kind "
+                       f"{model.kind!r} with; `source` = 'files' runs the kinds "
+                       f"{list(FILE_KINDS)}"))
+    pipe = model.pipeline
+    if pipe.range_source == "disparity-files":
+        if files and pipe.export_dir is not None:
+            issues.append((("pipeline", "export_dir"), "real pairs are named by their own "
+                           "folder; `export_dir` is for rendered scenes"))
+        if not files and pipe.export_dir is None:
+            issues.append((("pipeline", "export_dir"), "missing: rendered scenes need the "
+                           "set `harness export` wrote, on which the disparities were "
+                           "computed (it names the files of each frame)"))
     return issues
 
 
@@ -777,8 +830,9 @@ _EVALUATION_FIELDS = frozenset(f.name for f in dataclasses.fields(Evaluation))
 
 #: Fields added after experiments had run, whose ``None`` (not set) is left out of
 #: :attr:`Experiment.config_hash`: a method's own threshold rule, the pipeline's absolute
-#: rule, the clutter levels.
-UNHASHED_WHEN_UNSET = frozenset({"high_quantile", "high_threshold", "low_ratio", "clutter"})
+#: rule, the clutter levels, the folders of outside pairs and disparities.
+UNHASHED_WHEN_UNSET = frozenset({"high_quantile", "high_threshold", "low_ratio", "clutter",
+                                 "pairs_dir", "disparity_dir", "export_dir"})
 
 
 @dataclass(frozen=True)
@@ -788,7 +842,9 @@ class Experiment:
     ``seeds`` are the master seeds of the scenes (sorted, each once); ``seed`` is the
     first. ``metrics`` maps metric names to ``"lower"`` or ``"higher"`` (which way is
     better); ``raw`` is the merged file (includes resolved, seed overrides applied), read
-    only, for the manifest.
+    only, for the manifest. ``pairs_dir`` (absolute) is set when the pairs are files
+    (``[scenes] source = "files"``); ``family`` is then :data:`FILES_FAMILY` and
+    ``count`` 0.
     """
 
     name: str
@@ -804,6 +860,7 @@ class Experiment:
     raw: Mapping[str, Any]
     description: str = ""
     clutter: tuple[float, ...] | None = None
+    pairs_dir: str | None = None
 
     @property
     def seed(self) -> int:
@@ -813,7 +870,12 @@ class Experiment:
     def scene_specs(self) -> list:
         """The experiment's scene specs: seed after seed, per seed clutter level after
         level (each passed to the family as ``clutter=``; none when ``clutter`` is not
-        given), and per level family after family."""
+        given), and per level family after family; or the pairs of ``pairs_dir``
+        (:func:`scenes.pairs.pair_specs`)."""
+        if self.pairs_dir is not None:
+            from scenes.pairs import pair_specs
+
+            return pair_specs(self.pairs_dir)
         from scenes.families import family_specs
 
         families = self.family if isinstance(self.family, tuple) else (self.family,)
@@ -1015,21 +1077,33 @@ def experiment_from_dict(data: Mapping[str, Any], *, source: str = "experiment",
         all_seeds = _seeds_from(sc.seeds)
     else:
         all_seeds = (sc.seed if sc.seed is not None else 0,)
-    if isinstance(sc.family, list):
-        family: str | tuple[str, ...] = tuple(sc.family)
-        count: int | tuple[int, ...] = (tuple(sc.count) if isinstance(sc.count, list)
-                                        else (sc.count,) * len(family))
+    pairs_dir = None
+    if sc.source == "files":
+        pairs_dir = _data_folder(sc.dir, "[scenes].dir", source, pairs=True)
+        family: str | tuple[str, ...] = FILES_FAMILY
+        count: int | tuple[int, ...] = 0
+    elif isinstance(sc.family, list):
+        family = tuple(sc.family)
+        count = (tuple(sc.count) if isinstance(sc.count, list)
+                 else (sc.count,) * len(family))
     else:
         family = sc.family
         count = sc.count[0] if isinstance(sc.count, list) else sc.count
 
     pipe = model.pipeline.given()
+    for key in ("disparity_dir", "export_dir"):
+        if key in pipe:
+            pipe[key] = _data_folder(pipe[key], f"[pipeline].{key}", source,
+                                     export=key == "export_dir")
     cues = model.cues.given()
     if "width_tolerance" in cues:
         cues["width_tolerance"] = tuple(cues["width_tolerance"])
     cues = Cues(**cues)
     bank_table = pipe.pop("bank", None)
     bank_keys = bank_table.given() if bank_table is not None else {}
+    if pairs_dir is not None and bank_keys.get("cover") not in (None, False):
+        _fail(source, ["[pipeline].bank: `cover` spans a rendered family's object ranges "
+                       "with its rig; real pairs need an explicit bank (sigma0, levels)"])
     try:
         bank = resolve_bank(bank_keys, family=family,
                             size_fraction=pipe.get("size_fraction",
@@ -1049,7 +1123,7 @@ def experiment_from_dict(data: Mapping[str, Any], *, source: str = "experiment",
                               params=params, high_quantile=m.high_quantile,
                               high_threshold=m.high_threshold, low_ratio=m.low_ratio))
     clutter = None
-    if sc.clutter is not None:
+    if sc.clutter is not None and pairs_dir is None:
         levels = sc.clutter if isinstance(sc.clutter, list) else [sc.clutter]
         clutter = tuple(float(c) for c in levels)
     evaluation = Evaluation.for_kind(model.kind, **model.evaluation.given())
@@ -1057,7 +1131,36 @@ def experiment_from_dict(data: Mapping[str, Any], *, source: str = "experiment",
         name=model.name, version=model.version, kind=model.kind, family=family,
         count=count, seeds=all_seeds, pipeline=pipeline, methods=tuple(methods),
         metrics=FrozenDict(model.metrics), evaluation=evaluation, raw=_freeze(data),
-        description=model.description, clutter=clutter)
+        description=model.description, clutter=clutter, pairs_dir=pairs_dir)
+
+
+def _data_folder(value: str, where: str, source: str, *, pairs: bool = False,
+                 export: bool = False) -> str:
+    """A data folder of the experiment, resolved to an absolute path and checked now, so
+    that a typo fails before anything is rendered: it exists; ``pairs``: it holds pairs
+    in a known layout; ``export``: it holds the ``manifest.json`` of ``harness export``."""
+    path = Path(value).expanduser().resolve()
+    problem = None
+    if not path.is_dir():
+        problem = f"no folder {value!r} (resolved to {str(path)!r})"
+    elif pairs:
+        from scenes.pairs import pair_specs
+
+        try:
+            pair_specs(path)
+        except (OSError, ValueError) as exc:
+            problem = str(exc)
+    elif export:
+        try:
+            manifest = json.loads((path / "manifest.json").read_text())
+        except (OSError, ValueError):
+            manifest = None
+        if not (isinstance(manifest, dict) and "export_schema" in manifest):
+            problem = (f"{value!r} holds no export manifest (manifest.json written by "
+                       "`harness export`)")
+    if problem:
+        _fail(source, [f"{where}: {problem}"])
+    return str(path)
 
 
 def resolve_bank(keys: Mapping[str, Any], *, family: str | tuple[str, ...],

@@ -2,7 +2,9 @@
 
 left/right -> stereo disparity -> range -> hole filling -> scale map -> edges ->
 candidates, for each method of an experiment. Ground-truth range is an ablation option
-(``range_source = "truth"``), never the default.
+(``range_source = "truth"``), never the default; ``range_source = "disparity-files"``
+takes an outside matcher's disparity files instead of the stereo matcher
+(:mod:`harness.disparity_files`).
 
 Every method is a detector of the protocol in :mod:`rangescale.detectors`
 (``detect(image, range_m, *, fx, **params)``): the paper's methods are the registered
@@ -53,6 +55,9 @@ RANGE_LIBRARIES = ("numpy", "scipy", "opencv-python-headless", "scikit-image", "
 
 
 _RULE_KEYS = ("high_quantile", "high_threshold", "low_ratio")
+#: Where the range comes from: the stereo matcher, the ground truth (an ablation), or an
+#: outside matcher's disparity files.
+RANGE_SOURCE_NAMES = ("stereo", "truth", "disparity-files")
 
 
 def _check_rule(high_quantile: float | None, high_threshold: float | None,
@@ -197,7 +202,9 @@ class PipelineConfig:
     names or ``"module:callable"`` plug-ins. The default threshold rule of the ``sigma``
     methods: ``high_quantile`` and ``low_ratio`` (adaptive), or, when ``high_threshold``
     is given, that absolute high threshold instead of the quantile (see
-    :class:`Thresholds`); methods may override it.
+    :class:`Thresholds`); methods may override it. ``disparity_dir`` and ``export_dir``
+    (absolute paths) are the outside matcher's files and the exported set they were
+    computed on, for ``range_source = "disparity-files"``.
     """
 
     cues: Cues
@@ -211,11 +218,17 @@ class PipelineConfig:
     high_quantile: float = 0.7
     low_ratio: float = 0.4
     high_threshold: float | None = None
+    disparity_dir: str | None = None
+    export_dir: str | None = None
 
     def __post_init__(self) -> None:
-        if self.range_source not in ("stereo", "truth"):
-            raise ValueError(f"`range_source` must be 'stereo' or 'truth', got "
+        if self.range_source not in RANGE_SOURCE_NAMES:
+            raise ValueError(f"`range_source` must be one of {list(RANGE_SOURCE_NAMES)}, got "
                              f"{self.range_source!r}")
+        if (self.range_source == "disparity-files") != (self.disparity_dir is not None):
+            raise ValueError("`disparity_dir` is given exactly when `range_source` is "
+                             f"'disparity-files', got range_source = {self.range_source!r}, "
+                             f"disparity_dir = {self.disparity_dir!r}")
         _check_rule(self.high_quantile, None, self.low_ratio, "pipeline")
         _check_rule(None, self.high_threshold, None, "pipeline")
 
@@ -290,9 +303,15 @@ def _stereo_plugins(cfg: PipelineConfig) -> list[Callable]:
 
 def plugin_sources(methods: tuple[Method, ...], cfg: PipelineConfig) -> str:
     """Digest of the source of every plug-in an experiment uses ("" when none): plug-ins
-    live outside the fingerprinted packages, so their code must count on its own."""
-    return _digest([method_call(m, cfg)[0] for m in methods if m.detector]
-                   + _stereo_plugins(cfg))
+    live outside the fingerprinted packages, so their code must count on its own; so do
+    an outside matcher's disparity files (their bytes)."""
+    digest = _digest([method_call(m, cfg)[0] for m in methods if m.detector]
+                     + _stereo_plugins(cfg))
+    if cfg.range_source == "disparity-files":
+        from harness.disparity_files import files_digest
+
+        digest = f"{digest}+files-{files_digest(cfg)}"
+    return digest
 
 
 def run_method(m: Method, cfg: PipelineConfig, image: np.ndarray, range_m: np.ndarray,
@@ -340,15 +359,22 @@ def frame_range(frame: Frame, cfg: PipelineConfig, *, frame_key: str | None = No
         return plugins.fill(r, np.isfinite(r), cfg.fill), {}
     rig = frame.stereo_rig
 
+    def fill(values: np.ndarray, valid: np.ndarray) -> np.ndarray:
+        r = range_from_disparity(values, rig)
+        filled = plugins.fill(r, valid & np.isfinite(r), cfg.fill)
+        return np.stack([values, filled]).astype(np.float32)
+
     def build() -> np.ndarray:
         match = plugins.resolve(cfg.matcher, "matcher")
         disp = match(frame.left, frame.right, cfg.max_disparity, window=cfg.stereo_window)
-        values = np.where(disp.valid, disp.values, np.nan)
-        r = range_from_disparity(values, rig)
-        filled = plugins.fill(r, disp.valid & np.isfinite(r), cfg.fill)
-        return np.stack([values, filled]).astype(np.float32)
+        return fill(np.where(disp.valid, disp.values, np.nan), disp.valid)
 
-    if frame_key is None:
+    if cfg.range_source == "disparity-files":
+        from harness.disparity_files import frame_disparity
+
+        values = frame_disparity(frame, cfg, frame_key=frame_key)
+        stacked = fill(values, np.isfinite(values))
+    elif frame_key is None:
         stacked = build()
     else:
         stacked = cached_array("range", build, fingerprint=_range_key(frame_key, cfg),

@@ -458,7 +458,8 @@ def test_unknown_key_without_a_close_name_lists_the_known_ones(table1):
     data = copy.deepcopy(table1)
     data["scenes"]["zzzz"] = 1
     with pytest.raises(ValueError, match=r"\[scenes\]\.zzzz: unknown key; known keys: "
-                                         r"\['family', 'count', 'seed', 'seeds', 'clutter'\]"):
+                                         r"\['family', 'count', 'seed', 'seeds', 'clutter', "
+                                         r"'source', 'dir'\]"):
         experiment_from_dict(data)
 
 
