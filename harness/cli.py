@@ -80,6 +80,54 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_export(args: argparse.Namespace) -> int:
+    from harness.config import parse_seeds
+    from harness.export import ExportFailed, export_experiment
+
+    seeds = parse_seeds(args.seeds) if args.seeds is not None else None
+    try:
+        out = export_experiment(args.experiment, format=args.format, out=args.out,
+                                seed=args.seed, seeds=seeds, workers=args.workers,
+                                dask=args.dask, cache_root=args.cache, quiet=args.quiet,
+                                force=args.force)
+    except ExportFailed as exc:
+        print(f"harness export: {exc}", file=sys.stderr)
+        return 1
+    print(f"exported: {out} (manifest: {out / 'manifest.json'})")
+    return 0
+
+
+def _cmd_score_disparity(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from harness.disparity_scores import score_folder
+    from scenes.store import atomic_write_text
+
+    bands = None
+    if args.bands is not None:
+        try:
+            bands = tuple(float(b) for b in args.bands.split(","))
+        except ValueError:
+            raise ValueError(f"`--bands` must be comma-separated numbers such as 4,10,20, "
+                             f"got {args.bands!r}") from None
+    report = score_folder(args.results, args.truth, bands=bands,
+                          interpolate=args.interpolate)
+    text = report.to_markdown()
+    print(text)
+    if args.json:
+        import json
+
+        atomic_write_text(args.json, json.dumps(report.to_dict(), indent=1) + "\n")
+    if args.out:
+        out = Path(args.out)
+        atomic_write_text(out / "scores.md", text)
+        atomic_write_text(out / "scores.csv", report.frames.to_csv(index=False))
+        atomic_write_text(out / "pooled.csv", report.pooled.to_csv(index=False))
+        atomic_write_text(out / "bands.csv", report.by_band.to_csv(index=False))
+        atomic_write_text(out / "objects.csv", report.objects.to_csv(index=False))
+    return 0
+
+
 def _cmd_tune(args: argparse.Namespace) -> int:
     from harness.tune import TuneFailed, tune
 
@@ -250,6 +298,40 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--cache", default=None, help="frame cache folder")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_run)
+
+    p = sub.add_parser("export", help="an experiment's frames in the Middlebury 2014 or KITTI "
+                                      "2015 layout, for outside matchers")
+    p.add_argument("experiment", help="experiment (a shipped name or a .toml)")
+    p.add_argument("--format", required=True, choices=("middlebury", "kitti"),
+                   help="the layout")
+    p.add_argument("--out", required=True, metavar="DIR", help="the set's folder")
+    seed = p.add_mutually_exclusive_group()
+    seed.add_argument("--seed", type=int, default=None, help="scene seed (default: the file's)")
+    seed.add_argument("--seeds", default=None, metavar="LIST",
+                      help="several scene seeds: 0-9, 0,3,5 or 0-4,10")
+    p.add_argument("--force", action="store_true",
+                   help="replace a folder that holds another export")
+    p.add_argument("--workers", type=int, default=None, help="local worker processes")
+    p.add_argument("--dask", default=None, metavar="ADDRESS", help="Dask scheduler address")
+    p.add_argument("--cache", default=None, help="frame cache folder")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_export)
+
+    p = sub.add_parser("score-disparity", help="score a folder of disparities (PFM or KITTI "
+                                               "PNG) against an exported set")
+    p.add_argument("results", help="the matcher's disparities, named as the layout names "
+                                   "results (NAME/disp0.pfm, disp_0/NNNNNN_10.png)")
+    p.add_argument("--truth", required=True, metavar="DIR",
+                   help="the exported set (or a Middlebury 2014 / KITTI 2015 folder)")
+    p.add_argument("--bands", default=None, metavar="EDGES",
+                   help="range band edges in metres, e.g. 4,10,20,30 (default: the export's)")
+    p.add_argument("--interpolate", action="store_true",
+                   help="fill holes by KITTI's background interpolation before scoring")
+    p.add_argument("--json", default=None, metavar="FILE", help="also write the scores as JSON")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help="also write scores.md, scores.csv (per frame), pooled.csv, bands.csv "
+                        "and objects.csv")
+    p.set_defaults(func=_cmd_score_disparity)
 
     p = sub.add_parser("tune", help="grid search of size_fraction, threshold rules and cue "
                                     "tolerances on development seeds (1000-1999) only")
