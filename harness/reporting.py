@@ -136,7 +136,9 @@ def write_summaries(run_dir: str | Path, manifest: dict | None = None, *,
     - edges: ``edge_bands_stats.csv``, pooled P / R / F per method and range band with
       bootstrap 95 % intervals over frames (:func:`harness.summary.edge_band_stats`);
     - recognition with two clutter levels or more: ``regime_cells.csv`` and
-      ``regime_difference.csv`` (:func:`harness.summary.regime_stats`).
+      ``regime_difference.csv`` (:func:`harness.summary.regime_stats`);
+    - holes with an outside matcher's files: ``holes_compare.csv``, its holes against the
+      pipeline matcher's, paired (:func:`harness.holes_compare.holes_comparison`).
 
     Seeded (seed 0, ``resamples`` per bootstrap), so that the same run gives the same
     files; stale files of a run that no longer qualifies are removed.
@@ -175,6 +177,20 @@ def write_summaries(run_dir: str | Path, manifest: dict | None = None, *,
             else:
                 atomic_write_text(run / name, table.to_csv(index=False))
                 written.append(name)
+    if kind == "holes":
+        from harness.holes_compare import holes_comparison
+
+        items = [run / "outcomes.csv", run / "false_positives.csv"]
+        table = pd.DataFrame()
+        if all(p.is_file() for p in items):
+            outcomes, fps = (pd.read_csv(p, dtype={"method": str, "scene_hash": str})
+                             for p in items)
+            table = holes_comparison(results, outcomes, fps, resamples=resamples)
+        if table.empty:
+            (run / "holes_compare.csv").unlink(missing_ok=True)
+        else:
+            atomic_write_text(run / "holes_compare.csv", table.to_csv(index=False))
+            written.append("holes_compare.csv")
     return written
 
 

@@ -397,7 +397,8 @@ def _write_tables(run_dir: Path, frames, task_path, config_hash: str, digest: st
     """Rebuild every table from the sound task files of ``frames``; return their keys.
 
     Recognition runs always get ``outcomes.csv`` and ``false_positives.csv`` (a run with
-    no false positive has a header-only file); other kinds only ``results.csv``."""
+    no false positive has a header-only file); other kinds only ``results.csv``, and the
+    per-item tables when their tasks give outcomes (the holes experiment's matchers)."""
     parts: dict[str, list[dict]] = {name: [] for name in TABLES}
     finished = []
     for f in frames:
@@ -407,8 +408,9 @@ def _write_tables(run_dir: Path, frames, task_path, config_hash: str, digest: st
         finished.append(f.key)
         for name, key in TABLES.items():
             parts[name].extend({"seed": f.seed, **r} for r in data[key])
+    items = recognition or bool(parts["outcomes.csv"])
     for name, rows in parts.items():
-        if name == "results.csv" or recognition:
+        if name == "results.csv" or items:
             table = pd.DataFrame(rows)
             if table.empty and name in COLUMNS:
                 table = pd.DataFrame(columns=COLUMNS[name])

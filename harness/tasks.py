@@ -373,9 +373,14 @@ def holes_task(job: TaskJob) -> dict:
     """One frame of the hole-filling stress test: for every hole model, fraction and fill
     method, holes punched into the ground-truth range, filled, and the damage measured:
     range error and scale-map error on the holes, edge F (frames with albedo edges) and
-    recognition errors (frames with ordnance), through the same pipeline as Table 1."""
+    recognition errors (frames with ordnance), through the same pipeline as Table 1.
+
+    With ``range_source = "disparity-files"`` the outside matcher's holes are one more
+    model (``outside``) beside the pipeline matcher's (``matcher``), and both keep their
+    per-object outcomes for the paired comparison (:mod:`harness.holes_compare`)."""
     from harness import plugins
     from harness.edge_eval import precision_recall
+    from harness.holes_compare import OURS, OUTSIDE, object_outcomes
     from rangescale import make_holes, scale_from_range
 
     exp = job.experiment
@@ -394,16 +399,24 @@ def holes_task(job: TaskJob) -> dict:
     has_targets = any(r["kind"] == "ordnance" for r in frame.records)
     fx = frame.rig["fx"]
     points = [(m, f) for m in ev.hole_models for f in ev.fractions]
-    matcher_valid = None
-    if ev.matcher_holes:
+    matcher_valid = outside_valid = None
+    paired = cfg.range_source == "disparity-files"
+    if ev.matcher_holes or paired:
         match = plugins.resolve(cfg.matcher, "matcher")
         matcher_valid = match(frame.left, frame.right, cfg.max_disparity,
                               window=cfg.stereo_window).valid
-        points.append(("matcher", float(1 - matcher_valid[hit].mean())))
-    rows = []
+        points.append((OURS, float(1 - matcher_valid[hit].mean())))
+    if paired:
+        from harness.disparity_files import frame_disparity
+
+        outside_valid = np.isfinite(frame_disparity(frame, cfg, frame_key=_key))
+        points.append((OUTSIDE, float(1 - outside_valid[hit].mean())))
+    rows, outcomes, fps = [], [], []
     for model, fraction in points:
-        if model == "matcher":
+        if model == OURS:
             valid = matcher_valid & hit
+        elif model == OUTSIDE:
+            valid = outside_valid & hit
         else:
             valid = make_holes(truth.shape, model, fraction, seed=job.spec.seed,
                                image=frame.left, range_m=truth) & hit
@@ -428,8 +441,15 @@ def holes_task(job: TaskJob) -> dict:
                 s = score_frame(cands[variable.name], frame.instance, frame.records, fx)
                 row["false_negatives"] = s.false_negatives
                 row["false_positives"] = s.false_positives
+                if paired and model in (OURS, OUTSIDE):
+                    o, f = object_outcomes(_base_row(job), f"{model}/{fill}", frame.records,
+                                           cands[variable.name], s,
+                                           np.nan_to_num(frame.range, nan=np.inf),
+                                           los_angle=los_angle)
+                    outcomes += o
+                    fps += f
             rows.append(row)
-    return {"rows": rows}
+    return {"rows": rows, "outcomes": outcomes, "false_positives": fps}
 
 
 @dataclass(frozen=True)
