@@ -218,6 +218,10 @@ def _report(run: Path) -> Path:
     methods = manifest.get("methods", [])
     if "summaries" not in manifest:  # a run made before runs wrote their own
         write_summaries(run, manifest)
+    if ((manifest.get("config") or {}).get("scenes") or {}).get("source") == "files":
+        from reports.pairs import write_pairs_report
+
+        return write_pairs_report(run)
     if kind == "edges":
         return write_edges_report(run, panel=_edge_panel(run, manifest),
                                   photos=_photo_panel(run))

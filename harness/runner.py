@@ -35,6 +35,7 @@ from filelock import FileLock, Timeout
 from harness.config import Experiment, load_experiment
 from harness.executor import run_tasks
 from harness.pipeline import check_methods, plugin_sources
+from harness.real_pairs import PAIR_TASKS
 from harness.tasks import TASKS, TaskJob, panel_frames
 from scenes.fingerprint import code_fingerprint
 from scenes.spec import SceneSpec
@@ -225,6 +226,9 @@ def run_experiment(experiment: str | Path, *, seed: int | None = None,
     seed_list = tuple(seeds) if seeds is not None else tuple(first.seeds)
     if not seed_list:
         raise ValueError("`seeds` is empty")
+    if first.pairs_dir is not None and len(seed_list) > 1:
+        raise ValueError(f"experiment {first.name!r} reads pairs from {first.pairs_dir}, "
+                         f"which have no seeds to vary; got seeds {list(seed_list)}")
     exps = {s: load_experiment(experiment, seed=s) for s in seed_list}
     exp = exps[seed_list[0]]
     run_dir = _check_out(out) if out is not None else default_run_dir(exp.name, seed_list)
@@ -269,8 +273,9 @@ def _run(exps: dict[int, Experiment], seed_list, run_dir: Path, source, workers,
     t0 = time.perf_counter()
     with _Signals():
         try:
-            results = run_tasks(TASKS[exp.kind], jobs, workers=workers, dask=dask,
-                                desc=exp.name, quiet=quiet)
+            task = PAIR_TASKS[exp.kind] if exp.pairs_dir is not None else TASKS[exp.kind]
+            results = run_tasks(task, jobs, workers=workers, dask=dask, desc=exp.name,
+                                quiet=quiet)
             try:
                 for n, (i, result, err) in enumerate(results, start=1):
                     f = todo[i]
@@ -366,6 +371,8 @@ def _edge_summary(run_dir: Path, exp: Experiment) -> None:
     from harness.edge_eval import benchmark
 
     results = pd.read_csv(run_dir / "results.csv", dtype={"method": str})
+    if "sweep" not in results:  # real pairs: no ground truth, no sweep
+        return
     out = {}
     for m, sub in results.groupby("method", sort=False):
         counts = [json.loads(x) for x in sub["sweep"]]
