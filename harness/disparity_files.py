@@ -67,7 +67,7 @@ def disparity_path(frame: Frame, cfg) -> tuple[Path, Layout, dict | None]:
     root = Path(cfg.disparity_dir)
     if spec.get("family") == "files":  # a real pair: named by its own folder
         lay = layout(spec["layout"])
-        return root / lay.result_path(spec["name"]), lay, None
+        return lay.result_file(root, spec["name"]), lay, None
     if cfg.export_dir is None:
         raise ValueError("`export_dir` is needed to find the disparity files of rendered "
                          "scenes")
@@ -78,7 +78,7 @@ def disparity_path(frame: Frame, cfg) -> tuple[Path, Layout, dict | None]:
         raise ValueError(f"frame {spec.get('name') or scene_hash} (scene hash {scene_hash}) "
                          f"is not in the export {cfg.export_dir}; export this experiment's "
                          "frames with `harness export` and run the matcher on them")
-    return root / lay.result_path(entry["name"]), lay, entry
+    return lay.result_file(root, entry["name"]), lay, entry
 
 
 def frame_disparity(frame: Frame, cfg, *, frame_key: str | None = None) -> NDArray[np.float32]:

@@ -299,11 +299,7 @@ def _truth_frame(lay: Layout, root: Path, name: str, entry: dict | None) -> Trut
 
 
 def _result_file(lay: Layout, results: Path, name: str) -> Path:
-    path = results / lay.result_path(name)
-    if not path.is_file() and lay is KITTI:
-        bare = results / Path(lay.result_path(name)).name
-        if bare.is_file():
-            return bare
+    path = lay.result_file(results, name)
     if not path.is_file():
         raise FileNotFoundError(f"missing disparity file {str(path)!r} for frame {name}")
     return path

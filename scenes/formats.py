@@ -393,6 +393,14 @@ class Layout:
     def result_path(self, name: str) -> str:
         return self.result.format(name=name)
 
+    def result_file(self, results: str | Path, name: str) -> Path:
+        """The matcher's file for frame ``name`` in a results folder: the layout's
+        ``result_path``, or for KITTI a bare ``NNNNNN_10.png`` at the folder's top (as
+        some tools write them) when only that exists."""
+        path = Path(results) / self.result_path(name)
+        bare = Path(results) / Path(self.result_path(name)).name
+        return bare if self is KITTI and not path.is_file() and bare.is_file() else path
+
     def frame_names(self, root: str | Path) -> list[str]:
         """The names of the frames in a folder of this layout (sorted): Middlebury's
         sub-folders with an ``im0.png``, KITTI's ``image_2/NNNNNN_10.png``."""

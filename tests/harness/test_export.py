@@ -242,3 +242,18 @@ def test_export_cli_is_one_line_on_bad_input(tmp_path, capsys):
     assert len(err.strip().splitlines()) == 1 and "seeds" in err
     assert main(["export", "tabel1", "--format", "kitti", "--out", str(tmp_path / "x")]) == 2
     assert "did you mean 'table1'" in capsys.readouterr().err
+
+
+def test_dask_workers_export_the_same_bytes(exported, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    local = exported["sets"]["kitti"]
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        out = export_experiment(exported["toml"], format="kitti", out=tmp_path / "dask",
+                                dask=cluster.scheduler_address, cache_root=exported["root"],
+                                quiet=True)
+    files = sorted(p.relative_to(local) for p in local.rglob("*")
+                   if p.is_file() and p.name not in ("manifest.json", ".lock"))
+    assert len(files) == 9  # 8 layout files and the frame's record
+    for rel in files:
+        assert (out / rel).read_bytes() == (local / rel).read_bytes(), rel
