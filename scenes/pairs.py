@@ -18,8 +18,14 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
-from scenes.formats import Calibration, detect_layout, layout, read_calibration, read_png
-from scenes.formats import decode_image as _decode
+from scenes.formats import (
+    Calibration,
+    decode_image,
+    detect_layout,
+    layout,
+    read_calibration,
+    read_png,
+)
 from scenes.frame import Frame
 
 #: The ``family`` of every pair's spec (rendered families are named otherwise).
@@ -120,7 +126,7 @@ def load_pair(spec: PairSpec) -> Frame:
         img = read_png(path, grey=True)
         if img.dtype not in ("uint8", "uint16"):
             raise ValueError(f"{path} is {img.dtype}; images are 8- or 16-bit")
-        arrays[role] = _decode(img)
+        arrays[role] = decode_image(img)
     disp = root / lay.path("disparity", spec.name)
     if disp.is_file():
         arrays["disparity"] = lay.read_disparity(disp)
