@@ -4,9 +4,19 @@ One dtype rule for the whole package: images are converted with
 ``skimage.util.img_as_float32`` (integers scaled to [0, 1] by their dtype's range, floats
 kept as they are), and all filtering runs in float32, OpenCV's fast path. 64-bit integer
 images are refused, as scikit-image refuses them.
+
+One magnitude rule: an image's largest ``|value|`` must be 0 or lie in
+``[IMAGE_MIN, IMAGE_MAX]`` (2**-60 to 2**60), where its squared responses (gradient
+energy, Foerstner's ``w``, SSD costs) still fit float32. Within it, the detectors whose
+arithmetic has a fixed floor or squares the data (:func:`rangescale.detect_edges`,
+:func:`rangescale.foerstner`, :func:`rangescale.stereo_match`) filter the image scaled
+by the power of two of :func:`unit_factor` and scale their results back, so that what
+they find does not depend on the image's scale.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -38,7 +48,56 @@ def as_image(image: ArrayLike, name: str = "image") -> NDArray[np.float32]:
     out = np.ascontiguousarray(img_as_float32(a))
     if not np.isfinite(out).all():
         raise ValueError(f"The parameter `{name}` contains NaN or infinite values")
+    peak = _peak(out)
+    if peak > IMAGE_MAX or 0 < peak < IMAGE_MIN:
+        raise ValueError(f"The parameter `{name}` peaks at |value| {peak:.3g}; an image "
+                         f"must be all 0 or peak within [{IMAGE_MIN:.3g}, {IMAGE_MAX:.3g}] "
+                         "(its squared responses must fit float32): rescale it, e.g. to "
+                         "[0, 1]")
     return out
+
+
+#: Bounds of an image's largest ``|value|`` (see the module docstring): 2**-60 and 2**60.
+IMAGE_MIN = 2.0**-60
+IMAGE_MAX = 2.0**60
+#: Images whose largest ``|value|`` lies in ``[2**-4, 2**4]`` are filtered as they are
+#: (every image in [0, 1] with some contrast): their results stay bit for bit those of
+#: the unscaled arithmetic.
+_UNSCALED = (2.0**-4, 2.0**4)
+
+
+def _peak(image: NDArray) -> float:
+    return max(-float(image.min()), float(image.max()))
+
+
+def unit_factor(*images: NDArray[np.float32]) -> float:
+    """The power of two that brings the largest ``|value|`` of ``images`` into
+    [0.5, 1): 1.0 when it already lies in ``[1/16, 16]`` or every image is 0.
+
+    Multiplying float32 data by a power of two is exact, and so is every sum, product and
+    comparison made of it afterwards: a detector run on ``image * f`` gives the results
+    of ``image`` scaled by ``f`` (its magnitudes) or unchanged (its positions), except
+    where a fixed floor (``tr N > 1e-12``) or float32's range would have cut in.
+
+    Examples
+    --------
+    >>> unit_factor(np.full((2, 2), 1e-6, np.float32)) == 2.0**19  # 1e-6 = 0.52 * 2**-19
+    True
+    >>> unit_factor(np.ones((2, 2), np.float32))
+    1.0
+    """
+    peak = max(_peak(a) for a in images)
+    if peak == 0 or _UNSCALED[0] <= peak <= _UNSCALED[1]:
+        return 1.0
+    return math.ldexp(1.0, -math.frexp(peak)[1])
+
+
+def check_bool(value, name: str) -> bool:
+    """``value`` as a bool if it is one (Python's or numpy's), else a ``TypeError``
+    naming the argument: ``"no"`` or ``1`` are not booleans (``bool("no")`` is True)."""
+    if not isinstance(value, bool | np.bool_):
+        raise TypeError(f"`{name}` must be a bool, got {value!r} ({type(value).__name__})")
+    return bool(value)
 
 
 def dtype_max(image: ArrayLike) -> float:

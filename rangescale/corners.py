@@ -12,7 +12,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from skimage.feature import peak_local_max
 
-from rangescale._validate import as_image, as_sigma, border_code, check_sigma, positive
+from rangescale._validate import (
+    as_image,
+    as_sigma,
+    border_code,
+    check_sigma,
+    positive,
+    unit_factor,
+)
 from rangescale.camera import _integer
 from rangescale.scale import ScaleBank, as_bank, filter_at
 
@@ -131,6 +138,11 @@ def foerstner(image: ArrayLike, sigma: float | ArrayLike = 1.0, *,
     """
     img = as_image(image)
     sig = as_sigma(sigma, img.shape)
+    # At a power-of-two scale near 1 (exact): `w` grows with the image's square, so the
+    # floor on tr N below and float32's range would otherwise depend on its magnitude.
+    unit = unit_factor(img)
+    if unit != 1.0:
+        img = img * np.float32(unit)
     if bank is not None and not isinstance(bank, ScaleBank):
         raise TypeError(f"`bank` must be a ScaleBank, got {type(bank).__name__}")
     if not isinstance(mode, str):
@@ -161,6 +173,8 @@ def foerstner(image: ArrayLike, sigma: float | ArrayLike = 1.0, *,
     safe = np.where(ok, tr, 1.0)
     w = np.where(ok, 2.0 * det / safe, 0.0).astype(np.float32)
     q = np.where(ok, 4.0 * det / (safe * safe), 0.0).astype(np.float32)
+    if unit != 1.0:
+        w *= np.float32(unit**-2)
     return Foerstner(w, q)
 
 

@@ -14,8 +14,10 @@ from rangescale._validate import (
     as_mask,
     as_sigma,
     border_code,
+    check_bool,
     dtype_max,
     positive,
+    unit_factor,
 )
 from rangescale.scale import ScaleBank, ScaleMap, as_bank, bank_responses, workspace
 
@@ -225,10 +227,7 @@ def _threshold(value, name: str, use_quantiles: bool) -> float | None:
 def _check_thresholds(low, high, use_quantiles, high_quantile, low_ratio,
                       ) -> tuple[float | None, float | None, bool, float, float]:
     """Validate the threshold arguments once; return them as plain numbers."""
-    if not isinstance(use_quantiles, bool | np.bool_):
-        raise TypeError(f"`use_quantiles` must be a bool, got {use_quantiles!r} "
-                        f"({type(use_quantiles).__name__})")
-    use_quantiles = bool(use_quantiles)
+    use_quantiles = check_bool(use_quantiles, "use_quantiles")
     low = _threshold(low, "low_threshold", use_quantiles)
     high = _threshold(high, "high_threshold", use_quantiles)
     if low is not None and high is not None and low > high:
@@ -346,8 +345,13 @@ def detect_edges(image: ArrayLike, sigma: float | ArrayLike | ScaleMap = 1.0,
     low_threshold, high_threshold, use_quantiles, high_quantile, low_ratio = \
         _check_thresholds(low_threshold, high_threshold, use_quantiles, high_quantile,
                           low_ratio)
+    # Filtered at a power-of-two scale near 1 (exact), so that neither float32's range
+    # nor the kernels' floors depend on the image's magnitude; results are scaled back.
+    unit = unit_factor(img)
+    if unit != 1.0:
+        img = img * np.float32(unit)
     if not use_quantiles:
-        scale = dtype_max(image)
+        scale = dtype_max(image) / unit
         low_threshold = None if low_threshold is None else low_threshold / scale
         high_threshold = None if high_threshold is None else high_threshold / scale
 
@@ -370,6 +374,11 @@ def detect_edges(image: ArrayLike, sigma: float | ArrayLike | ScaleMap = 1.0,
     state, weak, n_weak = _state(gx, gy, magnitude, m, low, high, is_hypot=True,
                                  out=workspace("edges_state", magnitude.shape, np.uint8))
     edges = _flood(state, weak, n_weak)
+    if unit != 1.0:
+        back = np.float32(1.0 / unit)
+        for plane in (magnitude, gx, gy):
+            plane *= back
+        low, high = low / unit, high / unit
     return EdgeResult(edges, magnitude, gx, gy, used, float(low), float(high))
 
 

@@ -28,6 +28,7 @@ from rangescale._validate import (
     as_image,
     as_sigma,
     border_code,
+    check_bool,
     check_sigma,
     positive,
 )
@@ -566,8 +567,9 @@ def gaussian_gradient(image: ArrayLike, sigma: float | ArrayLike | ScaleMap = 1.
         As in :func:`smooth` (a float in ``[0.3, max(H, W)]``, or a map).
     bank : ScaleBank, optional
     normalized : bool
-        Multiply by ``sigma(x, y)``. A step edge of height ``h`` then responds with
-        ``h / sqrt(2 pi)`` at every scale, so magnitudes are comparable across the image.
+        Multiply by ``sigma(x, y)`` (a bool: ``"no"`` is refused, not taken as true). A
+        step edge of height ``h`` then responds with ``h / sqrt(2 pi)`` at every scale,
+        so magnitudes are comparable across the image.
         For a per-pixel scale the normalised bank responses are what is interpolated
         (see :func:`bank_responses`).
     mode : str
@@ -592,5 +594,6 @@ def gaussian_gradient(image: ArrayLike, sigma: float | ArrayLike | ScaleMap = 1.
     img = as_image(image)
     sig = as_sigma(sigma, img.shape)
     (gx, gy), used = bank_responses(img, sig, ("dx", "dy"), as_bank(bank),
-                                    border_code(mode), normalized=bool(normalized))
+                                    border_code(mode),
+                                    normalized=check_bool(normalized, "normalized"))
     return Gradient(gx, gy, used)

@@ -11,7 +11,7 @@ slanted surface gives a large window; and a 3x3 smoothing of the result.
 from __future__ import annotations
 
 from concurrent.futures import Future, ThreadPoolExecutor
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from itertools import pairwise
 
 import cv2
@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from rangescale import _stereo_kernels as _kernels
-from rangescale._validate import as_image, check_choice, positive
+from rangescale._validate import as_image, check_bool, check_choice, positive, unit_factor
 from rangescale.camera import StereoRig, _bool_array, _integer, _real_array, range_from_disparity
 
 #: Bit pattern of float32 +inf: as uint32, every finite non-negative float is below it,
@@ -76,11 +76,12 @@ class StereoMetrics:
     ----------
     bad1, bad2 : float
         Fraction of valid estimates (where the truth is defined) off by more than 1 and
-        2 px.
+        2 px; NaN when no estimate is valid where the truth is (nothing was evaluated).
     mae, rmse : float
         Mean absolute and root-mean-square error in px (NaN when nothing is valid).
     coverage : float
-        Fraction of ground-truth-valid pixels with a valid estimate.
+        Fraction of ground-truth-valid pixels with a valid estimate (NaN when the truth
+        is defined nowhere).
     range_rel_error : float or None
         Median ``|R - R_gt| / R_gt`` after hole filling, when asked for.
     """
@@ -319,6 +320,9 @@ def stereo_match(left: ArrayLike, right: ArrayLike, max_disparity: int, *, windo
     """
     lf, rf = _check_pair(left, right)
     h, w = lf.shape
+    if min(h, w) < 3:
+        raise ValueError(f"`left` and `right` must be at least 3 x 3 pixels (the smallest "
+                         f"matching window), got shape {lf.shape}")
     d_hi = _integer(max_disparity, "max_disparity", maximum=w - 1)
     d_lo = _integer(min_disparity, "min_disparity", allow_zero=True)
     if d_lo >= d_hi:
@@ -332,14 +336,18 @@ def stereo_match(left: ArrayLike, right: ArrayLike, max_disparity: int, *, windo
     lr_tolerance = positive(lr_tolerance, "lr_tolerance", allow_zero=True)
     texture_threshold = positive(texture_threshold, "texture_threshold", allow_zero=True)
     discontinuity = positive(discontinuity, "discontinuity")
-    if not isinstance(smooth, bool | np.bool_):
-        raise TypeError(f"`smooth` must be a bool, got {smooth!r} ({type(smooth).__name__})")
+    smooth = check_bool(smooth, "smooth")
     coarse = _check_windows(coarse_windows)
     if not isinstance(coarse_guard, str):
         raise TypeError(f"`coarse_guard` must be a string, got {coarse_guard!r} "
                         f"({type(coarse_guard).__name__})")
     check_choice(coarse_guard, ("span", "texture"), "coarse_guard")
 
+    # Matched at a power-of-two scale near 1 (one factor for both images; exact), so that
+    # float32's range and the floors of the tests do not depend on the images' magnitude.
+    unit = unit_factor(lf, rf)
+    if unit != 1.0:
+        lf, rf = lf * np.float32(unit), rf * np.float32(unit)
     L, R = _log(lf, log_sigma), _log(rf, log_sigma)
     noise = _noise_sd(lf)
     gain = _log_gain(log_sigma)
@@ -349,8 +357,11 @@ def stereo_match(left: ArrayLike, right: ArrayLike, max_disparity: int, *, windo
         # this thread checks the fine winners.
         scans = _start_coarse_scans(pool, lf, rf, log_sigma, d_lo, d_hi, coarse,
                                     lr_tolerance) if coarse else None
-        return _finish(L, R, fine, scans, noise, gain, win, d_lo, d_hi, texture_threshold,
-                       discontinuity, smooth, coarse_guard)
+        out = _finish(L, R, fine, scans, noise, gain, win, d_lo, d_hi, texture_threshold,
+                      discontinuity, smooth, coarse_guard)
+    if unit != 1.0:  # the image-unit figures back in the caller's units
+        out = replace(out, cost=out.cost * np.float32(unit**-2), noise=out.noise / unit)
+    return out
 
 
 def _finish(L, R, fine, scans, noise, gain, win, d_lo, d_hi, texture_threshold,
@@ -678,7 +689,7 @@ def stereo_metrics(disparity: ArrayLike, gt_disparity: ArrayLike, gt_valid: Arra
         raise ValueError(f"`valid` must have shape {gt.shape}, got {v.shape}")
     both = v & gv & np.isfinite(gt) & np.isfinite(d)
     err = np.abs(d[both] - gt[both])
-    n = max(err.size, 1)
+    n_truth = int(np.count_nonzero(gv))
     rel = None
     if filled_range is not None:
         if rig is None:
@@ -692,11 +703,13 @@ def stereo_metrics(disparity: ArrayLike, gt_disparity: ArrayLike, gt_valid: Arra
         ok = gv & np.isfinite(r_gt) & np.isfinite(r)
         rel = float(np.median(np.abs(r[ok] - r_gt[ok]) / r_gt[ok])) if ok.any() else float(
             "nan")
+    nan = float("nan")
+    # A rate over no pixel is NaN, not 0: nothing evaluated is not "nothing wrong".
     return StereoMetrics(
-        bad1=float(np.count_nonzero(err > 1) / n),
-        bad2=float(np.count_nonzero(err > 2) / n),
-        mae=float(err.mean()) if err.size else float("nan"),
-        rmse=float(np.sqrt(np.mean(err**2))) if err.size else float("nan"),
-        coverage=float(np.count_nonzero(both) / max(np.count_nonzero(gv), 1)),
+        bad1=float(np.count_nonzero(err > 1) / err.size) if err.size else nan,
+        bad2=float(np.count_nonzero(err > 2) / err.size) if err.size else nan,
+        mae=float(err.mean()) if err.size else nan,
+        rmse=float(np.sqrt(np.mean(err**2))) if err.size else nan,
+        coverage=float(np.count_nonzero(both) / n_truth) if n_truth else nan,
         range_rel_error=rel,
     )

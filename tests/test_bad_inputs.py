@@ -472,6 +472,25 @@ def _error_cases():
                          ("ratio", 1.0, ValueError), ("ratio", None, TypeError)):
         other(f"ScaleBank-{name}-{v!r}", lambda n=name, v=v: rs.ScaleBank(**{n: v}), exc, name)
 
+    # Issue 22: booleans that are not bools, images too small to match, and images whose
+    # magnitude leaves float32's range (both ends) for their squared responses.
+    for what, v in (("str-no", "no"), ("str-False", "False"), ("int", 1), ("None", None)):
+        add(f"gaussian_gradient-normalized-{what}",
+            lambda v=v: rs.gaussian_gradient(IMG, 1.0, normalized=v), TypeError, "normalized")
+    for shape in ((1, 1), (2, 8), (8, 2)):
+        tiny = np.zeros(shape, np.float32)
+        add(f"{sm}-left-tiny-{shape[0]}x{shape[1]}",
+            lambda t=tiny: rs.stereo_match(t, t, 1), ValueError, "left")
+    for what, f in (("huge", 1e30), ("tiny", 1e-30)):
+        add(f"detect_edges-image-magnitude-{what}",
+            lambda f=f: rs.detect_edges(IMG * np.float32(f), 1.0), ValueError, "image")
+        add(f"detect_corners-image-magnitude-{what}",
+            lambda f=f: rs.detect_corners(IMG * np.float32(f), 1.0), ValueError, "image")
+        add(f"{sm}-left-magnitude-{what}",
+            lambda f=f: rs.stereo_match(LEFT * np.float32(f), RIGHT, 8), ValueError, "left")
+        add(f"{sm}-right-magnitude-{what}",
+            lambda f=f: rs.stereo_match(LEFT, RIGHT * np.float32(f), 8), ValueError, "right")
+
     # scene specs
     for name, integer in (("width", True), ("height_px", True), ("fx", False),
                           ("baseline", False), ("height", False)):
@@ -593,12 +612,14 @@ def _degenerate_cases():
         assert np.array_equal(np.isfinite(d.values), d.valid)
 
     def metrics_all_invalid():
+        # Nothing evaluated: the rates are NaN like the errors, not 0 ("nothing wrong").
         m = rs.stereo_metrics(np.full((4, 4), np.nan), np.ones((4, 4)), np.ones((4, 4), bool))
-        assert m.coverage == 0.0 and m.bad1 == 0.0 and math.isnan(m.mae)  # documented
+        assert m.coverage == 0.0 and math.isnan(m.mae)
+        assert math.isnan(m.bad1) and math.isnan(m.bad2)  # documented
 
     def metrics_no_truth():
         m = rs.stereo_metrics(np.ones((4, 4)), np.ones((4, 4)), np.zeros((4, 4), bool))
-        assert m.coverage == 0.0 and _finite(m.bad1, m.bad2)
+        assert math.isnan(m.coverage) and math.isnan(m.bad1) and math.isnan(m.bad2)
 
     def range_all_invalid():
         r = rs.range_from_disparity(np.zeros((16, 16)), RIG)

@@ -145,6 +145,6 @@ def test_metrics_with_nothing_valid_are_nan_not_warnings():
     gt = np.ones((4, 4))
     with np.errstate(all="raise"):
         m = stereo_metrics(np.full((4, 4), np.nan), gt, np.ones((4, 4), bool))
-    assert m.coverage == 0 and np.isnan(m.mae) and m.bad2 == 0
+    assert m.coverage == 0 and np.isnan(m.mae) and np.isnan(m.bad1) and np.isnan(m.bad2)
     with pytest.raises(ValueError, match="valid"):
         stereo_metrics(gt, gt, gt > 0, valid=np.ones((3, 4), bool))
