@@ -115,8 +115,10 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 def _cmd_cache(args: argparse.Namespace) -> int:
     from scenes import frame_cache
+    from scenes.store import check_root
 
-    cache = frame_cache(args.cache)
+    writes = args.action == "clear" or args.remove
+    cache = frame_cache(check_root(args.cache, write=writes))
     if args.action == "info":
         for k, v in cache.info().items():
             print(f"{k:<20}{v}")
@@ -128,10 +130,12 @@ def _cmd_cache(args: argparse.Namespace) -> int:
     bad = [s for s in statuses if not s.ok]
     for s in statuses:
         if not s.ok or s.reason:
-            print(f"{s.key}  {'bad' if not s.ok else 'ok'}  {s.reason}")
+            print(f"{s.kind:<6}{s.key}  {'bad' if not s.ok else 'ok'}  {s.reason}")
+    frames = sum(s.kind == "frame" for s in statuses)
     action = " (removed)" if args.remove and bad else ""
-    print(f"{len(statuses)} frames, {len(bad)} unsound{action}")
-    return 1 if bad and not args.remove else 0
+    print(f"{frames} frames, {len(statuses) - frames} arrays, {len(bad)} unsound{action}")
+    # Exit 1 whenever damage was found, removed or not: a CI cache step should see it.
+    return 1 if bad else 0
 
 
 def _cmd_check(args: argparse.Namespace) -> int:

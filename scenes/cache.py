@@ -4,7 +4,11 @@ A frame's key is the spec's :meth:`~scenes.spec.SceneSpec.content_hash` together
 :func:`scenes.fingerprint.render_fingerprint` (the source of the renderer, meshes,
 textures and noise, and the versions of pyrender, Mesa, OpenCV, numpy, ...), so editing
 the renderer can never serve an old picture. Entries live at
-``root/frames/<key[:2]>/<key>.{npz,json}``.
+``root/frames/<key[:2]>/<key>.{npz,json}``; the record holds the key, the spec, the
+renderer fingerprint and the checksum of every array, so that a load (and
+:meth:`FrameCache.verify`) proves an entry is the one asked for. The memoised arrays
+beside them (``root/arrays/``: textures, stereo range) carry the same proof
+(:func:`scenes.store.read_memo`).
 
 The cache does not know how to render: it is handed a ``render`` callable.
 :func:`scenes.frame_cache` wires it to :func:`scenes.render.render`.
@@ -15,31 +19,32 @@ from __future__ import annotations
 import hashlib
 import os
 import shutil
-import tokenize
-import zipfile
-import zlib
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
 from scenes.fingerprint import render_fingerprint
-from scenes.frame import Frame, FrameFormatError, load_frame, save_frame
+from scenes.frame import Frame, FrameFormatError, load_frame, read_frame_meta, save_frame
 from scenes.spec import SceneSpec
-from scenes.store import cache_dir
+from scenes.store import MEMO_SUFFIX, READ_ERRORS, cache_dir, memo_problem
 
-#: Everything a damaged entry can raise while being read: it then counts as a miss. (A
-#: bit flip in an array header reaches numpy's header parser: tokenize and syntax errors.)
-_READ_ERRORS = (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, zlib.error,
-                FrameFormatError, tokenize.TokenError, SyntaxError, TypeError)
+#: Everything a damaged entry can raise while being read: it then counts as a miss.
+_READ_ERRORS = (*READ_ERRORS, FrameFormatError)
 
 
 @dataclass(frozen=True)
 class EntryStatus:
-    """One cache entry as :meth:`FrameCache.verify` found it."""
+    """One cache entry as :meth:`FrameCache.verify` found it: ``kind`` is ``"frame"`` or
+    ``"array"`` (a memoised texture or stereo range), ``key`` its file stem."""
 
     key: str
     ok: bool
     reason: str = ""
+    kind: str = "frame"
+
+
+def _key(content_hash: str, fingerprint: str) -> str:
+    return hashlib.sha256(f"{content_hash}\n{fingerprint}".encode()).hexdigest()[:20]
 
 
 class FrameCache:
@@ -61,8 +66,7 @@ class FrameCache:
 
     def key(self, spec: SceneSpec) -> str:
         """The entry key of ``spec``: its content hash and the renderer's fingerprint."""
-        text = f"{spec.content_hash()}\n{render_fingerprint()}"
-        return hashlib.sha256(text.encode()).hexdigest()[:20]
+        return _key(spec.content_hash(), render_fingerprint())
 
     def path(self, spec: SceneSpec) -> Path:
         """The entry's path without suffix."""
@@ -96,7 +100,8 @@ class FrameCache:
             raise LookupError(f"frame {spec.name or spec.content_hash()} is not in the cache "
                               f"at {self.root} and this cache has no renderer")
         frame = self.render(spec)
-        save_frame(frame, self.path(spec), key=self.key(spec))
+        save_frame(frame, self.path(spec), key=self.key(spec),
+                   fingerprint=render_fingerprint())
         return frame
 
     # --- maintenance (``harness cache``) ------------------------------------------------
@@ -108,40 +113,75 @@ class FrameCache:
             stems |= {p.with_suffix("") for p in frames.glob("*/*.npz")}
             yield from sorted(stems)
 
+    def arrays(self) -> list[Path]:
+        """Files of the memoised arrays (textures, stereo range), either format."""
+        folder = self.root / "arrays"
+        return sorted(p for p in folder.glob("*") if p.suffix in (MEMO_SUFFIX, ".npy")) \
+            if folder.is_dir() else []
+
     def info(self) -> dict:
         """Counts and sizes of the frames and memoised arrays."""
         def size(paths):
             return sum(p.stat().st_size for p in paths if p.is_file())
 
         entries = list(self.entries())
-        arrays = list((self.root / "arrays").glob("*.npy"))
+        arrays = self.arrays()
         return {"root": str(self.root), "frames": len(entries),
                 "frame_bytes": size(p.with_suffix(s) for p in entries for s in (".npz", ".json")),
                 "arrays": len(arrays), "array_bytes": size(arrays),
                 "render_fingerprint": render_fingerprint()}
 
     def verify(self, *, remove: bool = False) -> list[EntryStatus]:
-        """Read every entry fully and check it (see :meth:`load`); with ``remove``,
-        delete the unsound ones. An entry made by other renderer code is sound but
-        stale: it is reported as such and is never served."""
-        out = []
-        for base in self.entries():
-            try:
-                frame = load_frame(base, expect_key=base.name)
-                spec = SceneSpec.from_dict(frame.spec)
-                stale = self.key(spec) != base.name
-                out.append(EntryStatus(base.name, True, "stale (other renderer code)"
-                                       if stale else ""))
-            except _READ_ERRORS as exc:
-                out.append(EntryStatus(base.name, False, f"{type(exc).__name__}: {exc}"))
-                if remove:
-                    for suffix in (".npz", ".json"):
-                        base.with_suffix(suffix).unlink(missing_ok=True)
+        """Read every entry fully and prove it is the one its key names (see
+        :meth:`load` and :func:`scenes.store.read_memo`); with ``remove``, delete the
+        unsound ones. An entry made by other renderer code, or in the format before
+        entries carried checksums, is sound but stale: it is reported as such and is
+        never served."""
+        out = [self._verify_frame(base) for base in self.entries()]
+        for path in self.arrays():
+            if path.suffix != MEMO_SUFFIX:
+                out.append(EntryStatus(path.stem, True, "stale (older format, never "
+                                       "served)", kind="array"))
+                continue
+            problem = memo_problem(path)
+            out.append(EntryStatus(path.stem, problem is None, problem or "", kind="array"))
+        if remove:
+            for s in out:
+                if not s.ok:
+                    self._remove(s)
         return out
+
+    def _verify_frame(self, base: Path) -> EntryStatus:
+        try:
+            meta = read_frame_meta(base)
+            spec = SceneSpec.from_dict(meta["spec"])
+            made_by = meta.get("render_fingerprint")
+            if not isinstance(meta.get("checksums"), dict) or not isinstance(made_by, str):
+                if self.key(spec) == base.name:
+                    raise FrameFormatError("its record carries no checksums")
+                return EntryStatus(base.name, True, "stale (older format, never served)")
+            if meta.get("key") != base.name:
+                raise FrameFormatError(f"it holds the entry {meta.get('key')!r} (another "
+                                       "entry's file put in its place)")
+            if _key(spec.content_hash(), made_by) != base.name:
+                raise FrameFormatError("its spec is not the one its key was made from")
+            load_frame(base, expect_key=base.name)  # every array against its checksum
+        except _READ_ERRORS as exc:
+            return EntryStatus(base.name, False, f"{type(exc).__name__}: {exc}")
+        stale = made_by != render_fingerprint()
+        return EntryStatus(base.name, True, "stale (other renderer code)" if stale else "")
+
+    def _remove(self, status: EntryStatus) -> None:
+        if status.kind == "array":
+            (self.root / "arrays" / f"{status.key}{MEMO_SUFFIX}").unlink(missing_ok=True)
+            return
+        base = self.root / "frames" / status.key[:2] / status.key
+        for suffix in (".npz", ".json"):
+            base.with_suffix(suffix).unlink(missing_ok=True)
 
     def clear(self) -> int:
         """Delete every frame and memoised array; return how many entries went."""
-        n = len(list(self.entries())) + len(list((self.root / "arrays").glob("*.npy")))
+        n = len(list(self.entries())) + len(self.arrays())
         for sub in ("frames", "arrays"):
             shutil.rmtree(self.root / sub, ignore_errors=True)
         return n

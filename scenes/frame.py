@@ -1,7 +1,9 @@
 """The rendered frame and its on-disk format: one compressed ``.npz`` and one ``.json``.
 
-``NAME.npz`` holds the arrays; ``NAME.json`` the spec, the rig and the object records.
-Both are written to a temporary file and renamed, so a reader never sees half a frame.
+``NAME.npz`` holds the arrays; ``NAME.json`` the spec, the rig, the object records and
+the SHA-256 of every stored array, so that a reader can prove the arrays are the ones
+written with that record (not damaged, not another frame's). Both are written to a
+temporary file and renamed, so a reader never sees half a frame.
 """
 
 from __future__ import annotations
@@ -16,10 +18,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rangescale.camera import PinholeCamera, StereoRig
-from scenes.store import atomic_write, atomic_write_bytes, atomic_write_text
+from scenes.store import array_checksum, atomic_write, atomic_write_bytes, atomic_write_text
 
 __all__ = ["ARRAYS", "Frame", "FrameFormatError", "atomic_write_bytes", "atomic_write_text",
-           "load_frame", "save_frame", "with_derived"]
+           "load_frame", "read_frame_meta", "save_frame", "with_derived"]
 
 #: Arrays every frame carries, with their dtypes.
 ARRAYS = {
@@ -73,19 +75,25 @@ class FrameFormatError(ValueError):
     """A stored frame is incomplete, damaged, or not the frame that was asked for."""
 
 
-def save_frame(frame: Frame, path: str | os.PathLike, *, key: str | None = None) -> Path:
+def save_frame(frame: Frame, path: str | os.PathLike, *, key: str | None = None,
+               fingerprint: str | None = None) -> Path:
     """Write ``frame`` as ``path.npz`` and ``path.json`` (``path`` without suffix).
 
-    ``key``, when given, is stored in the JSON so that a reader can check that the entry
-    is the one it asked for (see :func:`load_frame`).
+    The JSON records the checksum of every stored array. ``key`` and ``fingerprint`` (the
+    renderer's, :func:`scenes.fingerprint.render_fingerprint`), when given, are stored in
+    it too, so that a reader can check that the entry is the one it asked for and was made
+    by the code it names (see :func:`load_frame` and :meth:`scenes.FrameCache.verify`).
     """
     base = Path(path)
     base = base.with_suffix("") if base.suffix in (".npz", ".json") else base
-    meta = {"spec": frame.spec, "rig": frame.rig, "records": frame.records}
+    stored = {k: v for k, v in frame.arrays.items() if k not in DERIVED}
+    meta = {"spec": frame.spec, "rig": frame.rig, "records": frame.records,
+            "checksums": {k: array_checksum(v) for k, v in stored.items()}}
     if key is not None:
         meta["key"] = key
+    if fingerprint is not None:
+        meta["render_fingerprint"] = fingerprint
     # The arrays first: a .json beside a frame means the frame is complete.
-    stored = {k: v for k, v in frame.arrays.items() if k not in DERIVED}
     atomic_write(base.with_suffix(".npz"), lambda fh: _savez(fh, stored))
     atomic_write_text(base.with_suffix(".json"), json.dumps(meta, indent=1, sort_keys=True))
     return base
@@ -130,13 +138,33 @@ def with_derived(arrays: dict[str, NDArray], rig: dict) -> dict[str, NDArray]:
     return out
 
 
+def read_frame_meta(path: str | os.PathLike) -> dict:
+    """The ``.json`` record of a stored frame (spec, rig, records, checksums, and the key
+    and renderer fingerprint when the cache wrote it), checked for its keys only.
+
+    Raises ``FileNotFoundError`` when it is missing and :class:`FrameFormatError` when it
+    is not a JSON object with ``spec``, ``rig`` and ``records``.
+    """
+    base = Path(path)
+    base = base.with_suffix("") if base.suffix in (".npz", ".json") else base
+    try:
+        meta = json.loads(base.with_suffix(".json").read_bytes())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise FrameFormatError(f"frame {base}: unreadable JSON ({exc})") from None
+    if not isinstance(meta, dict) or not {"spec", "rig", "records"} <= set(meta):
+        raise FrameFormatError(f"frame {base}: JSON lacks spec, rig or records")
+    return meta
+
+
 def load_frame(path: str | os.PathLike, *, expect_key: str | None = None,
                expect_spec: dict | None = None) -> Frame:
     """Read and check a frame written by :func:`save_frame`.
 
     Every array is read in full and checked against :data:`ARRAYS` (present, dtype, and
-    the rig's (height, width) shape). With ``expect_key`` the stored key must equal it;
-    with ``expect_spec`` the stored spec must equal it.
+    the rig's (height, width) shape) and against its checksum in the record. With
+    ``expect_key`` the stored key must equal it and the record must carry checksums (a
+    cache entry proves it is the one asked for); with ``expect_spec`` the stored spec
+    must equal it.
 
     Raises
     ------
@@ -151,20 +179,20 @@ def load_frame(path: str | os.PathLike, *, expect_key: str | None = None,
     base = base.with_suffix("") if base.suffix in (".npz", ".json") else base
     if not base.with_suffix(".json").exists() or not base.with_suffix(".npz").exists():
         raise FileNotFoundError(f"no frame at {base} (expected {base.name}.npz and .json)")
-    try:
-        meta = json.loads(base.with_suffix(".json").read_text())
-    except json.JSONDecodeError as exc:
-        raise FrameFormatError(f"frame {base}: unreadable JSON ({exc})") from None
-    if not isinstance(meta, dict) or not {"spec", "rig", "records"} <= set(meta):
-        raise FrameFormatError(f"frame {base}: JSON lacks spec, rig or records")
+    meta = read_frame_meta(base)
     if expect_key is not None and meta.get("key") != expect_key:
         raise FrameFormatError(f"frame {base}: stored key {meta.get('key')!r} is not "
                                f"{expect_key!r}")
     if expect_spec is not None and _canonical(meta["spec"]) != _canonical(expect_spec):
         raise FrameFormatError(f"frame {base}: stored spec is another scene's")
+    sums = meta.get("checksums")
+    if expect_key is not None and not isinstance(sums, dict):
+        raise FrameFormatError(f"frame {base}: its record carries no checksums")
     with np.load(base.with_suffix(".npz"), allow_pickle=False) as data:
         stored = {k: data[k] for k in data.files}
     _check_arrays(base, stored, meta["rig"])
+    if sums is not None:
+        _check_sums(base, stored, sums)
     return Frame(with_derived(stored, meta["rig"]), meta["spec"], meta["rig"], meta["records"])
 
 
@@ -183,3 +211,12 @@ def _check_arrays(base: Path, arrays: dict[str, NDArray], rig: dict) -> None:
         if a.dtype != dtype or a.shape[:2] != shape:
             raise FrameFormatError(f"frame {base}: array {name!r} is {a.dtype} {a.shape}, "
                                    f"expected {np.dtype(dtype)} {shape}")
+
+
+def _check_sums(base: Path, arrays: dict[str, NDArray], sums: object) -> None:
+    if not isinstance(sums, dict) or set(sums) != set(arrays):
+        raise FrameFormatError(f"frame {base}: its checksums name other arrays than it holds")
+    for name, a in arrays.items():
+        if array_checksum(a) != sums[name]:
+            raise FrameFormatError(f"frame {base}: array {name!r} does not match its "
+                                   "checksum (damaged, or another frame's)")

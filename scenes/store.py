@@ -1,7 +1,15 @@
-"""The on-disk store under the cache root: atomic writes and a memo of built arrays.
+"""The on-disk store under the cache root: atomic writes, a memo of built arrays, and
+the checksums that let every stored entry prove it is the one asked for.
 
 A leaf module: it imports nothing of the project, so the frame cache, the textures and the
 harness can all use it without import cycles.
+
+A memoised array is one ``.npz`` holding the array and its record: the name and the full
+fingerprint it was built under (its key) and the SHA-256 of its bytes, so that a load
+refuses an entry that was damaged, partly overwritten, or replaced by another entry's
+file, and builds it again (:func:`cached_array`, :func:`memo_problem`). JSON records (task
+files, tuning frames) carry the SHA-256 of their canonical text (:func:`sealed_json`,
+:func:`unseal`), so a hand edit is caught as well as a torn write.
 
 The root is ``$RANGESCALE_CACHE`` if set, else ``$XDG_CACHE_HOME/rangescale`` (by default
 ``~/.cache/rangescale``). Files are written to a temporary name in the same folder and
@@ -12,15 +20,25 @@ renamed, so a reader never sees half a file; they get the permissions an ordinar
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import tempfile
+import tokenize
+import zipfile
+import zlib
 from collections.abc import Callable
 from pathlib import Path
-from typing import BinaryIO
+from typing import Any, BinaryIO
 
 import numpy as np
 
 ENV_VAR = "RANGESCALE_CACHE"
+#: Everything a damaged ``.npz`` or ``.npy`` can raise while being read. (A bit flip in an
+#: array header reaches numpy's header parser: tokenize and syntax errors.)
+READ_ERRORS = (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, zlib.error,
+               tokenize.TokenError, SyntaxError, TypeError)
+#: The key of a sealed JSON record's checksum (:func:`sealed_json`).
+CHECKSUM_KEY = "sha256"
 
 
 def cache_dir() -> Path:
@@ -29,6 +47,30 @@ def cache_dir() -> Path:
         return Path(os.environ[ENV_VAR]).expanduser()
     base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
     return Path(base) / "rangescale"
+
+
+def check_root(root: str | os.PathLike | None = None, *, name: str = "--cache",
+               write: bool = True) -> Path:
+    """The cache root (``root``, else :func:`cache_dir`), or ``ValueError`` in one line
+    when it cannot serve: an empty name, a file, or (with ``write``) a folder that cannot
+    be created or written (read-only, full, no permission). Checked once at the start, so
+    that a bad cache is one line at once rather than every task failing later."""
+    if root is not None and not str(root).strip():
+        raise ValueError(f"`{name}` must name a folder, got an empty string")
+    if root is None:
+        name = f"${ENV_VAR}" if os.environ.get(ENV_VAR) else "the cache folder"
+    path = Path(root).expanduser() if root is not None else cache_dir()
+    if path.exists() and not path.is_dir():
+        raise ValueError(f"`{name}` {str(path)!r} is a file, not a folder")
+    if write:
+        try:
+            path.mkdir(parents=True, exist_ok=True)
+            with tempfile.TemporaryFile(dir=path):
+                pass
+        except OSError as exc:
+            raise ValueError(f"`{name}` {str(path)!r} cannot be written: "
+                             f"{exc.strerror or exc}") from None
+    return path
 
 
 def _umask() -> int:
@@ -76,25 +118,131 @@ def memo_key(name: str, fingerprint: str) -> str:
     return f"{name}-{digest}"
 
 
+def array_checksum(array: np.ndarray) -> str:
+    """SHA-256 (hex) of an array's dtype, shape and bytes (C order)."""
+    a = np.ascontiguousarray(array)
+    h = hashlib.sha256(f"{a.dtype.str}{a.shape}".encode())
+    h.update(memoryview(a).cast("B"))
+    return h.hexdigest()
+
+
+#: Suffix of a memoised array's file (``.npy`` files are the format before records).
+MEMO_SUFFIX = ".npz"
+
+
+class MemoError(ValueError):
+    """A memoised array's file is damaged or is not the entry asked for."""
+
+
+def read_memo(path: str | os.PathLike, *, name: str | None = None,
+              fingerprint: str | None = None) -> np.ndarray:
+    """The array of a memo file, after proving it is the entry its file name (and, when
+    given, ``name`` and ``fingerprint``) says.
+
+    Raises
+    ------
+    MemoError
+        In one line: unreadable, no record, a record of another key (another entry's file
+        put in its place), made for another name or fingerprint, or bytes that do not
+        match the record's checksum (damaged or partly overwritten).
+    """
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            if sorted(data.files) != ["meta", "value"]:
+                raise MemoError(f"{path.name}: holds {sorted(data.files)}, not a memo record")
+            meta = json.loads(data["meta"].tobytes())
+            value = data["value"]
+    except MemoError:
+        raise
+    except READ_ERRORS as exc:
+        raise MemoError(f"{path.name}: unreadable ({type(exc).__name__}: "
+                        f"{exc})".splitlines()[0]) from None
+    if not isinstance(meta, dict) or not all(isinstance(meta.get(k), str) for k in
+                                             ("name", "fingerprint", CHECKSUM_KEY)):
+        raise MemoError(f"{path.name}: its record lacks name, fingerprint or checksum")
+    if memo_key(meta["name"], meta["fingerprint"]) != path.stem:
+        raise MemoError(f"{path.name}: holds the entry {meta['name']!r} of another key "
+                        "(another entry's file put in its place)")
+    if name is not None and (meta["name"], meta["fingerprint"]) != (name, fingerprint):
+        raise MemoError(f"{path.name}: made for another name or fingerprint")
+    if array_checksum(value) != meta[CHECKSUM_KEY]:
+        raise MemoError(f"{path.name}: its array does not match its checksum (damaged or "
+                        "overwritten)")
+    return value
+
+
+def memo_problem(path: str | os.PathLike) -> str | None:
+    """Why a memo file cannot be served (``None`` when it is sound): see :func:`read_memo`."""
+    try:
+        read_memo(path)
+    except MemoError as exc:
+        return str(exc)
+    return None
+
+
+def write_memo(path: str | os.PathLike, name: str, fingerprint: str,
+               array: np.ndarray) -> Path:
+    """Write ``array`` with its record (name, fingerprint, checksum) atomically."""
+    meta = json.dumps({"name": name, "fingerprint": fingerprint,
+                       CHECKSUM_KEY: array_checksum(array)}).encode()
+    return atomic_write(path, lambda fh: np.savez(
+        fh, value=np.ascontiguousarray(array), meta=np.frombuffer(meta, np.uint8)))
+
+
 def cached_array(name: str, build: Callable[[], np.ndarray], *, fingerprint: str,
                  root: str | os.PathLike | None = None) -> np.ndarray:
-    """``build()``, memoised on disk as ``root/arrays/NAME-DIGEST.npy``.
+    """``build()``, memoised on disk as ``root/arrays/NAME-DIGEST.npz``.
 
     ``fingerprint`` must change whenever ``build`` could give other bytes: the source of
     the code that builds the array and the versions of the libraries it calls (see
-    :mod:`scenes.fingerprint`). A hand-bumped version number alone is not enough: the
-    code can change without it. An unreadable entry is built again and replaced; a
-    read-only cache costs only time.
+    :mod:`scenes.fingerprint`), and for a per-frame array the frame's key and the
+    parameters. A hand-bumped version number alone is not enough: the code can change
+    without it. The file holds the name and the fingerprint with the array's checksum,
+    and every load checks all three (:func:`read_memo`): an entry that is damaged, partly
+    overwritten or another entry's is built again and replaced. A read-only cache costs
+    only time.
     """
-    path = Path(root or cache_dir()) / "arrays" / f"{memo_key(name, fingerprint)}.npy"
+    path = Path(root or cache_dir()) / "arrays" / f"{memo_key(name, fingerprint)}{MEMO_SUFFIX}"
     if path.exists():
         try:
-            return np.load(path, allow_pickle=False)
-        except (OSError, ValueError, EOFError):
-            pass  # truncated or corrupt: build again below
+            return read_memo(path, name=name, fingerprint=fingerprint)
+        except MemoError:
+            pass  # built again below, and replaced
     array = build()
     try:
-        atomic_write(path, lambda fh: np.save(fh, array, allow_pickle=False))
+        write_memo(path, name, fingerprint, array)
     except OSError:
         pass
     return array
+
+
+def json_checksum(data: Any) -> str:
+    """SHA-256 (hex) of the canonical JSON of ``data`` (sorted keys, no spaces)."""
+    text = json.dumps(data, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def sealed_json(payload: dict, **dumps: Any) -> str:
+    """``payload`` as JSON text with the checksum of its content under
+    :data:`CHECKSUM_KEY` (see :func:`unseal`); ``dumps`` go to ``json.dumps``."""
+    body = {k: v for k, v in payload.items() if k != CHECKSUM_KEY}
+    # The checksum is of what a reader gets back (tuples become lists, keys strings).
+    body = json.loads(json.dumps(body))
+    return json.dumps({**body, CHECKSUM_KEY: json_checksum(body)}, **dumps)
+
+
+def unseal(data: Any, *, source: str = "record") -> dict:
+    """A sealed record's content (without its checksum), or ``ValueError`` in one line
+    when it is not a JSON object, carries no checksum, or its content does not match it
+    (edited by hand or damaged)."""
+    if not isinstance(data, dict):
+        raise ValueError(f"{source}: not a JSON object")
+    claimed = data.get(CHECKSUM_KEY)
+    if not isinstance(claimed, str):
+        raise ValueError(f"{source}: carries no checksum")
+    body = {k: v for k, v in data.items() if k != CHECKSUM_KEY}
+    if json_checksum(body) != claimed:
+        raise ValueError(f"{source}: its content does not match its checksum (edited or "
+                         "damaged)")
+    return body

@@ -140,8 +140,9 @@ def test_the_cache_command_reports_verifies_and_clears(tmp_path):
     info = harness("info")
     assert info.returncode == 0 and "frames              2" in info.stdout
     bad = harness("verify")
-    assert bad.returncode == 1 and "2 frames, 1 unsound" in bad.stdout
+    assert bad.returncode == 1 and "2 frames, 0 arrays, 1 unsound" in bad.stdout
     fixed = harness("verify", "--remove")
-    assert fixed.returncode == 0 and "(removed)" in fixed.stdout
+    assert fixed.returncode == 1 and "(removed)" in fixed.stdout  # damage is reported
+    assert harness("verify").returncode == 0
     cleared = harness("clear")
     assert cleared.returncode == 0 and not list(cache.entries())

@@ -33,7 +33,7 @@ def test_every_texture_builds_from_an_empty_cache(empty_cache):
     size = round(textures.GRAVEL_TILE_M / textures.GRAVEL_TEXEL_M)
     assert gravel.shape == (size, size, 3) and gravel.dtype == np.uint8
     assert gravel.std() > 10  # pebbles, not a flat fill
-    assert len(list((empty_cache / "arrays").glob("gravel-*.npy"))) == 1
+    assert len(list((empty_cache / "arrays").glob("gravel-*.npz"))) == 1
     textures.gravel_texture.cache_clear()
     assert np.array_equal(textures.gravel_texture(0), gravel)  # from disk, same bytes
     albedo, label = textures.dot_texture(0.06)
@@ -60,12 +60,12 @@ def test_a_changed_fingerprint_gives_a_new_key_and_the_same_one_reuses(tmp_path)
     cached_array("x", build, fingerprint="code v2", root=tmp_path)
     assert len(calls) == 2  # changed: built again under a new key
     assert memo_key("x", "code v1") != memo_key("x", "code v2")
-    assert len(list((tmp_path / "arrays").glob("x-*.npy"))) == 2
+    assert len(list((tmp_path / "arrays").glob("x-*.npz"))) == 2
 
 
 def test_a_damaged_memo_is_built_again(tmp_path):
     cached_array("y", lambda: np.ones(3), fingerprint="f", root=tmp_path)
-    path = next((tmp_path / "arrays").glob("y-*.npy"))
+    path = next((tmp_path / "arrays").glob("y-*.npz"))
     path.write_bytes(path.read_bytes()[:20])  # truncated
     assert np.array_equal(cached_array("y", lambda: np.full(3, 2.0), fingerprint="f",
                                        root=tmp_path), np.full(3, 2.0))
