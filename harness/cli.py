@@ -127,15 +127,55 @@ def _cmd_cache(args: argparse.Namespace) -> int:
         print(f"removed {cache.clear()} entries from {cache.root}")
         return 0
     statuses = cache.verify(remove=args.remove)
+    for run in args.run or ():
+        statuses += _verify_run(run, remove=args.remove)
     bad = [s for s in statuses if not s.ok]
     for s in statuses:
         if not s.ok or s.reason:
             print(f"{s.kind:<6}{s.key}  {'bad' if not s.ok else 'ok'}  {s.reason}")
-    frames = sum(s.kind == "frame" for s in statuses)
+    kinds = [sum(s.kind == k for s in statuses) for k in ("frame", "array")]
+    tasks = len(statuses) - sum(kinds)
     action = " (removed)" if args.remove and bad else ""
-    print(f"{frames} frames, {len(statuses) - frames} arrays, {len(bad)} unsound{action}")
+    print(f"{kinds[0]} frames, {kinds[1]} arrays, " + (f"{tasks} task files, " if args.run
+                                                       else "") + f"{len(bad)} unsound{action}")
     # Exit 1 whenever damage was found, removed or not: a CI cache step should see it.
     return 1 if bad else 0
+
+
+def _verify_run(folder: str, *, remove: bool) -> list:
+    """The task files of a run folder (``tasks/``) or the frame records of a tuning
+    folder (``frames/``), each proved against its checksum and its name."""
+    import json
+    from pathlib import Path
+
+    from harness.runner import task_file_problem
+    from scenes.cache import EntryStatus
+    from scenes.store import unseal
+
+    root = Path(folder)
+    if not root.is_dir():
+        raise ValueError(f"`--run` {folder!r} is not a folder")
+
+    def tune_problem(path: Path) -> str | None:
+        try:
+            data = unseal(json.loads(path.read_bytes()), source=str(path))
+        except (OSError, ValueError) as exc:
+            return str(exc).splitlines()[0]
+        return None if data.get("scene") == path.stem else "holds another frame's record"
+
+    out = []
+    for sub, kind, problem_of in (("tasks", "task", task_file_problem),
+                                  ("frames", "tune", tune_problem)):
+        for path in sorted((root / sub).glob("*.json")):
+            problem = problem_of(path)
+            out.append(EntryStatus(f"{root.name}/{sub}/{path.stem}", problem is None,
+                                   problem or "", kind=kind))
+            if problem and remove:
+                path.unlink(missing_ok=True)
+    if not out:
+        raise ValueError(f"`--run` {folder!r} holds no task files (tasks/) or tuning "
+                         "records (frames/)")
+    return out
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
@@ -174,7 +214,9 @@ def _frame_loader(run_dir: str):
     cache = frame_cache(root)
 
     def load(scene_hash: str, seed: int):
-        data = json.loads((run / "tasks" / f"{scene_hash}.json").read_text())
+        from harness.runner import read_task_file
+
+        data = read_task_file(run / "tasks" / f"{scene_hash}.json")
         frame = cache.load(SceneSpec.from_dict(data["spec"]))
         if frame is None:
             raise FileNotFoundError(f"frame {data['scene']} is not in the cache at {cache.root}")
@@ -277,10 +319,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("run_dir")
     p.set_defaults(func=_cmd_report)
 
-    p = sub.add_parser("cache", help="the frame cache: info, verify (read every entry), clear")
+    p = sub.add_parser("cache", help="the frame cache: info, verify (prove every entry), clear")
     p.add_argument("action", choices=("info", "verify", "clear"))
     p.add_argument("--cache", default=None, help="frame cache folder")
     p.add_argument("--remove", action="store_true", help="with verify: delete bad entries")
+    p.add_argument("--run", action="append", metavar="DIR",
+                   help="with verify: also the task files of this run folder (or the "
+                        "frame records of a tuning folder); repeatable")
     p.set_defaults(func=_cmd_cache)
 
     p = sub.add_parser("check", help="compare a run with a baseline; exit 1 on any change "

@@ -8,7 +8,6 @@ cache is read.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import cv2
@@ -39,14 +38,15 @@ def _manifest(run: Path) -> dict:
 
 def _tasks(run: Path, manifest: dict) -> dict[str, dict]:
     """Task files of the finished frames that saved figure data, by scene hash."""
+    from harness.runner import read_task_file
+
     out = {}
     for key in manifest.get("tasks", {}).get("finished", []):
-        p = run / "tasks" / f"{key}.json"
-        try:
-            data = json.loads(p.read_text())
-        except (OSError, ValueError):
+        try:  # a task file edited or damaged since the run is not shown
+            data = read_task_file(run / "tasks" / f"{key}.json")
+        except ValueError:
             continue
-        if isinstance(data, dict) and f"frames/{key}.png" in data.get("figures", []):
+        if f"frames/{key}.png" in data.get("figures", []):
             out[key] = data
     return out
 

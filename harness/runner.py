@@ -12,9 +12,10 @@ Layout of a run folder::
 A run folder belongs to one experiment config: a run with another config refuses it
 (``force=True`` replaces it). A lock keeps two runs out of one folder at once. A task's
 file is written atomically when it finishes, so a killed run loses only the tasks in
-flight; the next run reuses a task file only when its schema is sound and its config hash
-and code fingerprint (:func:`scenes.fingerprint.code_fingerprint`) match, so results
-always come from today's code. The tables are rebuilt from the task files every time.
+flight; the next run reuses a task file only when its checksum, schema, frame (its spec)
+config hash and code fingerprint (:func:`scenes.fingerprint.code_fingerprint`) all
+match, so results always come from today's code and a file edited by hand is computed
+again. The tables are rebuilt from the task files every time.
 """
 
 from __future__ import annotations
@@ -38,10 +39,10 @@ from harness.pipeline import check_methods, plugin_sources
 from harness.tasks import TASKS, TaskJob, panel_frames
 from scenes.fingerprint import code_fingerprint
 from scenes.spec import SceneSpec
-from scenes.store import atomic_write_bytes, atomic_write_text, cache_dir
+from scenes.store import atomic_write_bytes, atomic_write_text, cache_dir, sealed_json, unseal
 
 #: Version of the task-file layout; files of another version are computed again.
-TASK_SCHEMA = 2
+TASK_SCHEMA = 3
 #: Tables rebuilt from the task files: file name -> key in a task file.
 TABLES = {"results.csv": "rows", "outcomes.csv": "outcomes",
           "false_positives.csv": "false_positives"}
@@ -112,6 +113,8 @@ def task_problem(data: object, frame: _Frame, config_hash: str, digest: str, *,
         return "made by other code or library versions"
     if data.get("scene_hash") != frame.key or data.get("seed") != frame.seed:
         return "made for another frame"
+    if data.get("spec") != json.loads(json.dumps(frame.spec.to_dict())):
+        return "its spec is another frame's"
     for key in TABLES.values():
         rows = data.get(key)
         if not isinstance(rows, list) or not all(isinstance(r, dict) for r in rows):
@@ -125,11 +128,41 @@ def task_problem(data: object, frame: _Frame, config_hash: str, digest: str, *,
     return None
 
 
+def read_task_file(path: str | Path) -> dict:
+    """A task file's content after its checksum (``ValueError`` in one line when it is
+    unreadable, unsealed, or edited or damaged since it was written)."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_bytes())
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot be read ({exc.strerror})") from None
+    except ValueError as exc:
+        raise ValueError(f"{path}: not valid JSON ({exc})".splitlines()[0]) from None
+    return unseal(data, source=str(path))
+
+
+def task_file_problem(path: str | Path) -> str | None:
+    """Why a task file does not prove it is the task its name says (``None`` when it
+    does): unreadable, checksum, schema, or a spec whose hash is not the file's name.
+    What :func:`run_experiment` also checks on reuse, without the experiment."""
+    path = Path(path)
+    try:
+        data = read_task_file(path)
+        key = SceneSpec.from_dict(data.get("spec")).content_hash()
+    except (TypeError, ValueError) as exc:
+        return str(exc).splitlines()[0]
+    if data.get("schema") != TASK_SCHEMA:
+        return f"schema {data.get('schema')!r}, expected {TASK_SCHEMA}"
+    if path.stem != key or data.get("scene_hash") != key:
+        return "holds the task of another frame (its spec's hash is not its name)"
+    return None
+
+
 def _read_task(path: Path, frame: _Frame, config_hash: str, digest: str, *,
                reuse: bool = True) -> dict | None:
     try:
-        data = json.loads(path.read_text())
-    except (OSError, ValueError):
+        data = read_task_file(path)
+    except ValueError:
         return None
     problem = task_problem(data, frame, config_hash, digest, reuse=reuse)
     return data if problem is None else None
@@ -287,7 +320,7 @@ def _run(exps: dict[int, Experiment], seed_list, run_dir: Path, source, workers,
                                          "message": text, "traceback": ""})
                     names = _write_figures(run_dir, result.pop("figures", {}))
                     peak_mb = max(peak_mb, float(result.get("peak_rss_mb", 0.0)))
-                    atomic_write_text(task_path(f), json.dumps(
+                    atomic_write_text(task_path(f), sealed_json(
                         {"schema": TASK_SCHEMA, "config_hash": exp.config_hash,
                          "code": digest, "scene": f.spec.name, "scene_hash": f.key,
                          "seed": f.seed, "spec": f.spec.to_dict(), "figures": names,

@@ -375,7 +375,7 @@ def tune(experiment: str | Path, grid_path: str | Path, *, seeds: str, out: str 
     """
     from harness.executor import run_tasks
     from scenes.fingerprint import code_fingerprint
-    from scenes.store import atomic_write_text, cache_dir
+    from scenes.store import atomic_write_text, cache_dir, sealed_json
 
     seed_list = dev_seeds(seeds)
     grid = load_grid(grid_path)
@@ -425,7 +425,8 @@ def tune(experiment: str | Path, grid_path: str | Path, *, seeds: str, out: str 
                 failed.append(f"{specs[i].name}: {err.line()}")
             else:
                 results[i] = value
-                atomic_write_text(paths[i], json.dumps({"key": frame_key, "result": value}))
+                atomic_write_text(paths[i], sealed_json({
+                    "key": frame_key, "scene": specs[i].content_hash(), "result": value}))
     finally:
         gen.close()
     if failed:
@@ -520,12 +521,15 @@ FRAME_SCHEMA = 1
 
 
 def _read_frame(path: Path, key: str) -> dict | None:
-    """A finished frame's counts, if its file exists and was made with ``key``."""
+    """A finished frame's counts, if its file exists, matches its checksum, was made with
+    ``key`` and is the frame its name says (the spec's hash)."""
+    from scenes.store import unseal
+
     try:
-        data = json.loads(path.read_text())
+        data = unseal(json.loads(path.read_bytes()))
     except (OSError, ValueError):
         return None
-    ok = isinstance(data, dict) and data.get("key") == key and isinstance(
+    ok = data.get("key") == key and data.get("scene") == path.stem and isinstance(
         data.get("result"), dict)
     return data["result"] if ok else None
 

@@ -74,7 +74,8 @@ def test_out_must_be_a_folder(tmp_path, frame_cache_root):
         _run(_toml(tmp_path), "", frame_cache_root)
 
 
-@pytest.mark.parametrize("damage", ["list", "no rows", "empty rows", "other frame", "truncated"])
+@pytest.mark.parametrize("damage", ["list", "no rows", "empty rows", "other frame", "truncated",
+                                    "count edited", "spec edited"])
 def test_a_task_file_failing_its_schema_is_computed_again(tmp_path, frame_cache_root, damage):
     out = tmp_path / "run"
     _run(_toml(tmp_path), out, frame_cache_root)
@@ -85,7 +86,12 @@ def test_a_task_file_failing_its_schema_is_computed_again(tmp_path, frame_cache_
                                                         if k != "rows"}),
               "empty rows": json.dumps({**data, "rows": []}),
               "other frame": json.dumps({**data, "scene_hash": "0" * 16}),
-              "truncated": task.read_text()[:100]}[damage]
+              "truncated": task.read_text()[:100],
+              # a hand edit that keeps the file sound: only its checksum tells
+              "count edited": json.dumps({**data, "rows": [
+                  {**data["rows"][0], "false_positives": data["rows"][0]["false_positives"]
+                   + 5}, *data["rows"][1:]]}),
+              "spec edited": json.dumps({**data, "spec": {**data["spec"], "name": "x"}})}[damage]
     task.write_text(broken)
     _run(_toml(tmp_path), out, frame_cache_root)
     manifest = json.loads((out / "manifest.json").read_text())
@@ -200,3 +206,19 @@ def test_a_report_reads_only_the_run_folder(tmp_path, frame_cache_root, monkeypa
     assert "| 2.0 |" in text
     assert (out / "detections.png").stat().st_size > 0  # figure data saved with the run
     assert (out / "report.html").stat().st_size > 0
+
+
+def test_cache_verify_proves_a_runs_task_files(tmp_path, frame_cache_root, capsys):
+    from harness.cli import main
+
+    out = tmp_path / "run"
+    _run(_toml(tmp_path), out, frame_cache_root)
+    assert main(["cache", "verify", "--cache", str(tmp_path / "c"), "--run", str(out)]) == 0
+    task = sorted((out / "tasks").glob("*.json"))[0]
+    data = json.loads(task.read_text())
+    data["rows"][0]["candidates"] += 3  # edited by hand, still sound JSON
+    task.write_text(json.dumps(data))
+    capsys.readouterr()
+    assert main(["cache", "verify", "--cache", str(tmp_path / "c"), "--run", str(out)]) == 1
+    text = capsys.readouterr().out
+    assert f"tasks/{task.stem}  bad" in text and "checksum" in text and "1 unsound" in text
