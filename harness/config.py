@@ -66,7 +66,7 @@ from rangescale._validate import positive
 from rangescale.baselines import BASELINES
 from rangescale.holes import HOLE_MODELS
 from rangescale.ordnance import Cues
-from scenes.families import FAMILIES, TABLE1_RANGES
+from scenes.families import FAMILIES, MAX_COUNT, MAX_SEED, TABLE1_RANGES
 
 EXPERIMENTS_DIR = Path(__file__).parent / "experiments"
 Kind = Literal["recognition", "edges", "corners", "salience", "holes"]
@@ -95,10 +95,31 @@ DEFAULT_MATCHER = "rangescale"
 RENAMED_EVALUATION_KEYS = {"matcher": "matcher_holes"}
 
 _NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*", re.ASCII)
+#: A method's name: it heads table rows (Markdown, LaTeX, CSV, HTML) and names figure
+#: files, so it is a plain label: up to 64 letters, digits, '_', '.', '+' and '-',
+#: starting with a letter or digit (no '|', newline, markup, path or formula).
+METHOD_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]{0,63}", re.ASCII)
 _IDENT = r"[A-Za-z_][A-Za-z0-9_]*"
 _PLUGIN = re.compile(rf"{_IDENT}(\.{_IDENT})*:{_IDENT}(\.{_IDENT})*", re.ASCII)
 _SEED_ITEM = re.compile(r"([0-9]+)(?:\s*-\s*([0-9]+))?", re.ASCII)
-_MAX_SEEDS = 100_000
+
+#: Documented bounds, refused at load before anything is rendered or written: seeds per
+#: run, frames per run (seeds x counts x clutter levels), the stereo search (a disparity
+#: range must also be narrower than the frames) and its window.
+MAX_SEEDS = 10_000
+MAX_FRAMES = 50_000
+MAX_DISPARITY = 1024
+MAX_STEREO_WINDOW = 63
+#: The metrics ``[metrics]`` may give a direction for, per experiment kind: the columns
+#: (or summary figures) that kind's run has.
+METRICS: dict[str, tuple[str, ...]] = {
+    "recognition": ("false_negatives", "false_positives", "true_positives", "candidates"),
+    "edges": ("precision", "recall", "f", "pratt", "ods", "ois", "ap"),
+    "corners": ("corners", "flatness_sd_log"),
+    "salience": ("average_precision",),
+    "holes": ("edge_f", "false_negatives", "false_positives", "range_rel_error",
+              "scale_log2_error"),
+}
 
 
 # --- immutable containers -----------------------------------------------------------------
@@ -184,9 +205,13 @@ def _seeds_from(value: Any) -> tuple[int, ...]:
     if not isinstance(value, list) or not value:
         raise ValueError(f"must be a non-empty array of seeds or a string such as '0-9', "
                          f"got {value!r}")
-    bad = [v for v in value if not isinstance(v, int) or isinstance(v, bool) or v < 0]
+    bad = [v for v in value if not isinstance(v, int) or isinstance(v, bool)
+           or not 0 <= v <= MAX_SEED]
     if bad:
-        raise ValueError(f"seeds must be non-negative integers, got {bad[0]!r} in {value!r}")
+        raise ValueError(f"seeds must be integers from 0 to {MAX_SEED}, got {bad[0]!r} in "
+                         f"{_short(value)}")
+    if len(set(value)) > MAX_SEEDS:
+        raise ValueError(f"names {len(set(value))} seeds; at most {MAX_SEEDS} per run")
     return tuple(sorted(set(value)))
 
 
@@ -209,8 +234,9 @@ def parse_seeds(text: str) -> tuple[int, ...]:
     TypeError
         If ``text`` is not a string.
     ValueError
-        If it is empty, has an empty item, a negative seed, a range that runs backwards,
-        or more than 100000 seeds; the message quotes the item.
+        If it is empty, has an empty item, a negative seed or one above ``MAX_SEED``
+        (2**32 - 1), a range that runs backwards, or more than ``MAX_SEEDS`` (10,000)
+        seeds; the message quotes the item.
 
     Examples
     --------
@@ -236,8 +262,11 @@ def parse_seeds(text: str) -> tuple[int, ...]:
         if hi < lo:
             raise ValueError(f"`seeds` range {item!r} in {text!r} runs backwards; write "
                              f"{hi}-{lo}")
-        if hi - lo + 1 + len(out) > _MAX_SEEDS:
-            raise ValueError(f"`seeds` {text!r} names more than {_MAX_SEEDS} seeds")
+        if hi > MAX_SEED:
+            raise ValueError(f"`seeds` must be at most {MAX_SEED}, got {item!r} in {text!r}")
+        if hi - lo + 1 + len(out) > MAX_SEEDS:
+            raise ValueError(f"`seeds` {text!r} names more than {MAX_SEEDS} seeds (at most "
+                             f"{MAX_SEEDS} per run)")
         out.update(range(lo, hi + 1))
     return tuple(sorted(out))
 
@@ -264,7 +293,7 @@ class _Table(BaseModel):
 class _Scenes(_Table):
     family: Any
     count: Any
-    seed: Annotated[int, Field(ge=0)] | None = None
+    seed: Annotated[int, Field(ge=0, le=MAX_SEED)] | None = None
     seeds: Any = None
     clutter: Any = None
 
@@ -292,9 +321,10 @@ class _Scenes(_Table):
     @classmethod
     def _count(cls, v: Any) -> Any:
         counts = v if isinstance(v, list) else [v]
-        if not counts or not all(isinstance(c, int) and not isinstance(c, bool) and c >= 1
-                                 for c in counts):
-            raise ValueError(f"must be an integer >= 1 or an array of them, got {v!r}")
+        if not counts or not all(isinstance(c, int) and not isinstance(c, bool)
+                                 and 1 <= c <= MAX_COUNT for c in counts):
+            raise ValueError(f"must be an integer from 1 to {MAX_COUNT} or an array of "
+                             f"them, got {_short(v)}")
         return v
 
     @field_validator("seeds")
@@ -372,8 +402,8 @@ class _Pipeline(_Table):
     range_source: Literal["stereo", "truth"] | None = None
     fill: str | None = None
     matcher: str | None = None
-    max_disparity: PosInt | None = None
-    stereo_window: Annotated[int, Field(ge=3)] | None = None
+    max_disparity: Annotated[int, Field(ge=1, le=MAX_DISPARITY)] | None = None
+    stereo_window: Annotated[int, Field(ge=3, le=MAX_STEREO_WINDOW)] | None = None
     size_fraction: PosFloat | None = None
     high_quantile: Quantile | None = None
     high_threshold: PosFloat | None = None
@@ -441,7 +471,7 @@ class _Cues(_Table):
 
 
 class _Method(_Table):
-    name: Annotated[str, Field(min_length=1)]
+    name: str
     sigma: Any = None
     union: list[Annotated[str, Field(min_length=1)]] | None = None
     baseline: str | None = None
@@ -450,6 +480,23 @@ class _Method(_Table):
     high_quantile: Quantile | None = None
     high_threshold: PosFloat | None = None
     low_ratio: Ratio | None = None
+
+    @field_validator("name")
+    @classmethod
+    def _name(cls, v: str) -> str:
+        if not METHOD_NAME.fullmatch(v):
+            raise ValueError("must be a plain label of up to 64 letters, digits, '_', '.', "
+                             "'+' and '-', starting with a letter or digit (it heads table "
+                             f"rows and names files), got {_short(v)}")
+        return v
+
+    @field_validator("union")
+    @classmethod
+    def _members(cls, v: list[str]) -> list[str]:
+        for n in v:
+            if not METHOD_NAME.fullmatch(n):
+                raise ValueError(f"names methods, plain labels, got {_short(n)}")
+        return v
 
     @field_validator("sigma")
     @classmethod
@@ -677,8 +724,28 @@ def _validate(data: dict, source: str) -> _Experiment:
 
 
 def _cross_checks(model: _Experiment) -> list[tuple[tuple, str]]:
-    """What one key cannot say alone: unique names, unions, which kind allows what."""
+    """What one key cannot say alone: unique names, unions, which kind allows what, the
+    metrics of the kind, a stereo search that fits the frames."""
     issues = []
+    known = METRICS[model.kind]
+    for metric in model.metrics:
+        if metric not in known:
+            issues.append((("metrics", metric), f"unknown metric of a {model.kind} "
+                           f"experiment{_hint(metric, list(known))}"))
+    families = model.scenes.family if isinstance(model.scenes.family, list) else [
+        model.scenes.family]
+    from scenes.families import family_specs
+
+    for f in families:
+        rig = family_specs(f, 1, 0)[0].rig
+        d = model.pipeline.max_disparity
+        if d is not None and d >= rig.width:
+            issues.append((("pipeline", "max_disparity"), f"must be less than the width of "
+                           f"scene family {f!r}'s frames ({rig.width} px), got {d}"))
+        w = model.pipeline.stereo_window
+        if w is not None and w > min(rig.width, rig.height_px):
+            issues.append((("pipeline", "stereo_window"), f"must fit scene family {f!r}'s "
+                           f"frames ({rig.width} x {rig.height_px} px), got {w}"))
     methods = model.methods
     names = [m.name for m in methods]
     plain = {m.name for m in methods if m.union is None}
@@ -919,17 +986,34 @@ def _merge(base: dict, over: dict) -> dict:
     return out
 
 
+def read_toml(path: str | Path, *, name: str | None = None) -> dict:
+    """A TOML file's table, or ``ValueError`` in one line naming the file (``name``, when
+    given, instead of its path for an unreadable one): unreadable, not UTF-8 (with the
+    offset of the first bad byte), or invalid TOML. A leading UTF-8 byte-order mark is
+    accepted (Windows editors write one; it is not part of the text)."""
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise ValueError(f"{name or path}: cannot read: {exc.strerror}") from None
+    # A UTF-8 byte-order mark (Windows editors write one) is not part of the TOML.
+    raw = raw.removeprefix(b"\xef\xbb\xbf")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{path}: not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset "
+                         f"{exc.start}); save it as UTF-8") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{path}: invalid TOML: {exc}") from None
+
+
 def _read(path: Path, seen: tuple[Path, ...]) -> dict:
     path = path.resolve()
     if path in seen:
         raise ValueError(f"experiment include cycle: {' -> '.join(map(str, (*seen, path)))}")
-    try:
-        with open(path, "rb") as fh:
-            data = tomllib.load(fh)
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"{path}: invalid TOML: {exc}") from None
-    except OSError as exc:
-        raise ValueError(f"{path}: cannot read: {exc.strerror}") from None
+    data = read_toml(path)
     if "include" not in data:
         return data
     base = _resolve_include(data.pop("include"), path)

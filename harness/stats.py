@@ -19,8 +19,10 @@ from scipy import stats
 
 from rangescale._validate import positive
 
-#: Default number of bootstrap resamples.
+#: Default number of bootstrap resamples, and the most accepted (a documented bound: a
+#: billion would ask for gigabytes of resampled means).
 RESAMPLES = 10_000
+MAX_RESAMPLES = 1_000_000
 #: Largest number of resampled indices drawn at once (bounds the memory of a bootstrap).
 _CHUNK_ELEMENTS = 1 << 22
 
@@ -253,7 +255,7 @@ def bootstrap_mean(values: ArrayLike, *, resamples: int = RESAMPLES,
     values : (N,) array_like
         One finite value per frame (for instance false positives per frame).
     resamples : int, optional
-        Number of bootstrap resamples (default 10,000).
+        Number of bootstrap resamples (default 10,000; at most 1,000,000).
     confidence : float, optional
         Coverage of the interval, in (0, 1).
     seed : int, optional
@@ -287,7 +289,7 @@ def bootstrap_mean(values: ArrayLike, *, resamples: int = RESAMPLES,
     2.0
     """
     x = _values(values, "values")
-    resamples = positive(resamples, "resamples", integer=True)
+    resamples = positive(resamples, "resamples", integer=True, maximum=MAX_RESAMPLES)
     conf = _confidence(confidence)
     seed = _count(seed, "seed")
     rng = np.random.default_rng(seed)
@@ -410,7 +412,7 @@ def selected_paired_bootstrap(reference: dict[str, ArrayLike], candidates: dict[
     r = np.stack([ref[q] for q in quantities])
     if {a.shape[-1] for a in (r, sc, *cand.values())} != {n}:
         raise ValueError("every array must hold one value per frame, the same frames")
-    resamples = positive(resamples, "resamples", integer=True)
+    resamples = positive(resamples, "resamples", integer=True, maximum=MAX_RESAMPLES)
     conf = _confidence(confidence)
     seed = _count(seed, "seed")
     stack = np.stack([cand[m] for m in names])  # (candidates, quantities, N)

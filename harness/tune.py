@@ -68,6 +68,7 @@ from harness.config import (
     load_experiment,
     parse_seeds,
     read_experiment_dict,
+    read_toml,
     resolve_bank,
 )
 from harness.pipeline import (
@@ -173,12 +174,7 @@ def load_grid(path: str | Path) -> Grid:
         :class:`~rangescale.ordnance.Cues` it gives).
     """
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"{path}: invalid TOML: {exc}") from None
-    except OSError as exc:
-        raise ValueError(f"`--grid` {str(path)!r}: cannot read: {exc.strerror}") from None
+    data = read_toml(path, name=f"`--grid` {str(path)!r}")
     try:
         model = _GridFile.model_validate(data)
     except ValidationError as exc:

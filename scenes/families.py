@@ -27,10 +27,17 @@ TABLE1_PRESET = "small_bomb"
 TABLE1_RANGES = (4.0, 30.0)
 
 
+#: Most frames one family call makes, and the largest master seed (documented bounds:
+#: ``count = 10000000`` would build specs for minutes before anything else is checked).
+MAX_COUNT = 10_000
+MAX_SEED = 2**32 - 1
+
+
 def frame_seeds(seed: int, count: int) -> list[int]:
-    """Independent per-frame seeds drawn from one master seed."""
-    count = _integer(count, "count")
-    seed = _integer(seed, "seed", allow_zero=True)
+    """Independent per-frame seeds drawn from one master seed (``0 <= seed <= MAX_SEED``,
+    ``1 <= count <= MAX_COUNT``)."""
+    count = _integer(count, "count", maximum=MAX_COUNT)
+    seed = _integer(seed, "seed", allow_zero=True, maximum=MAX_SEED)
     return [int(s) for s in np.random.SeedSequence(seed).generate_state(count)]
 
 

@@ -243,7 +243,8 @@ BAD = [
      "'1.0' twice"),
     ("union of union", _add_method(name="all2", union=["all", "1.0"]),
      "[[methods]][9].union", "'all', which is itself a union"),
-    ("union in edges", _set("kind", "edges"), "[[methods]][3].union", "'edges'"),
+    ("union in edges", _both(_set("kind", "edges"), _set("metrics", {})),
+     "[[methods]][3].union", "'edges'"),
     ("duplicate name", _set("methods.5.name", "variable"), "[[methods]][5].name",
      "'variable' (also [[methods]][4])"),
     ("empty name", _set("methods.1.name", ""), "[[methods]][1].name", "''"),
@@ -288,6 +289,33 @@ BAD = [
      "got 1"),
     ("q_min", _set("evaluation.q_min", 1.5), "[evaluation].q_min", "1.5"),
     ("min_chain", _set("evaluation.min_chain", 0), "[evaluation].min_chain", "got 0"),
+    # issue 22: a metric typo, documented bounds, method names that would break a table
+    ("metric typo", _set("metrics.false_negative", "higher"), "[metrics].false_negative",
+     "did you mean 'false_negatives'"),
+    ("count huge", _set("scenes.count", 10_000_000), "[scenes].count", "10000000"),
+    ("seed huge", _set("scenes.seed", 2**40), "[scenes].seed", str(2**40)),
+    ("seeds huge", _both(_drop("scenes.seed"), _set("scenes.seeds", "0-99999")),
+     "[scenes].seeds", "'0-99999'"),
+    ("seeds array huge", _both(_drop("scenes.seed"), _set("scenes.seeds", list(range(20001)))),
+     "[scenes].seeds", "20001 seeds"),
+    ("max_disparity huge", _set("pipeline.max_disparity", 100_000), "[pipeline].max_disparity",
+     "100000"),
+    ("max_disparity wider than the frames", _set("pipeline.max_disparity", 800),
+     "[pipeline].max_disparity", "got 800"),
+    ("window huge", _set("pipeline.stereo_window", 101), "[pipeline].stereo_window", "101"),
+    ("method name pipe", _set("methods.1.name", "a|b"), "[[methods]][1].name", "'a|b'"),
+    ("method name newline", _set("methods.1.name", "a\nb"), "[[methods]][1].name",
+     "'a\\nb'"),
+    ("method name html", _set("methods.1.name", "<b>x</b>"), "[[methods]][1].name",
+     "'<b>x</b>'"),
+    ("method name formula", _set("methods.1.name", '=HYPERLINK("http://x")'),
+     "[[methods]][1].name", "HYPERLINK"),
+    ("method name latex", _set("methods.1.name", "\\section{x}"), "[[methods]][1].name",
+     "section"),
+    ("method name path", _set("methods.1.name", "../x"), "[[methods]][1].name", "'../x'"),
+    ("method name long", _set("methods.1.name", "a" * 65), "[[methods]][1].name", "aaaa"),
+    ("union member name", _set("methods.3.union", ["1.0", "a|b"]), "[[methods]][3].union",
+     "'a|b'"),
     # threshold rules: [pipeline] default and per-method overrides
     ("high_threshold 0", _set("pipeline.high_threshold", 0.0), "[pipeline].high_threshold",
      "got 0.0"),
@@ -416,6 +444,7 @@ def test_clutter_levels_are_passed_to_the_family(table1, clutter_family):
     data["scenes"].update(family="cluttered", count=2, clutter=[0.0, 0.2])
     exp = experiment_from_dict(data, seeds=[1000, 1001])
     assert exp.clutter == (0.0, 0.2)
+    clutter_family.clear()  # loading reads one spec's rig (the stereo search must fit it)
     names = [s.name for s in exp.scene_specs()]
     assert clutter_family == [0.0, 0.2, 0.0, 0.2]  # seed after seed, level after level
     assert names == ["table1/00@0.0", "table1/01@0.0", "table1/00@0.2", "table1/01@0.2"] * 2
