@@ -18,7 +18,6 @@ def _cmd_doctor(args: argparse.Namespace) -> int:
 
 
 def _cmd_render(args: argparse.Namespace) -> int:
-    import shutil
     from pathlib import Path
 
     import cv2
@@ -29,9 +28,10 @@ def _cmd_render(args: argparse.Namespace) -> int:
     from scenes import frame_cache
     from scenes.families import family_specs
     from scenes.frame import load_frame
+    from scenes.store import atomic_write_bytes, check_root
 
     specs = family_specs(args.family, args.count, args.seed)
-    cache = frame_cache(args.cache)
+    cache = frame_cache(check_root(args.cache))
     if args.out is not None and not args.out.strip():
         raise ValueError("`--out` must name a folder, got an empty string")
     out = Path(args.out or f"runs/render-{args.family}-s{args.seed}")
@@ -51,15 +51,14 @@ def _cmd_render(args: argparse.Namespace) -> int:
     rows = []
     for i in sorted(paths):
         name = (specs[i].name or f"{args.family}/{i:02d}").replace("/", "-")
-        for suffix in (".npz", ".json"):
-            shutil.copyfile(paths[i] + suffix, out / f"{name}{suffix}")
+        for suffix in (".npz", ".json"):  # copies go through the same safe writes
+            atomic_write_bytes(out / f"{name}{suffix}", Path(paths[i] + suffix).read_bytes(),
+                               inside=out)
         frame = load_frame(paths[i])
         rows.append({"left": frame.left, "depth": frame.depth, "edges": frame.edges,
                      "label": specs[i].name or name})
-    from scenes.store import atomic_write_bytes
-
     _, png = cv2.imencode(".png", contact_sheet(rows))
-    atomic_write_bytes(out / "contact_sheet.png", png.tobytes())
+    atomic_write_bytes(out / "contact_sheet.png", png.tobytes(), inside=out)
     print(f"{len(paths)} frames in {out} (contact sheet: {out / 'contact_sheet.png'})")
     return 1 if failed else 0
 
@@ -192,7 +191,8 @@ def _cmd_check(args: argparse.Namespace) -> int:
         baseline = make_baseline(args.run_dir, tol)
         from scenes.store import atomic_write_text
 
-        atomic_write_text(args.baseline, json.dumps(baseline, indent=1, sort_keys=True) + "\n")
+        atomic_write_text(args.baseline, json.dumps(baseline, indent=1, sort_keys=True) + "\n",
+                          follow_symlinks=True)
         print(f"baseline written: {args.baseline}")
         return 0
     from harness.check import check_exit_code
@@ -237,19 +237,21 @@ def _cmd_compare(args: argparse.Namespace) -> int:
                      seed=args.seed)
     print(result.to_markdown())
     if args.json:
-        atomic_write_text(args.json, result.to_json() + "\n")
+        atomic_write_text(args.json, result.to_json() + "\n", follow_symlinks=True)
     if args.sheet:
         missed = [row for pair in result.pairs for row in pair.newly_missed]
         if missed:
             sheet = missed_sheet(missed, _frame_loader(args.b))
-            atomic_write_bytes(args.sheet, cv2.imencode(".png", sheet)[1].tobytes())
+            atomic_write_bytes(args.sheet, cv2.imencode(".png", sheet)[1].tobytes(),
+                               follow_symlinks=True)
             print(f"sheet of {len(missed)} newly missed objects: {Path(args.sheet)}")
     if args.html:
         from harness.compare import parse_ref
         from reports.html import comparison_html, run_crops
 
         crops = run_crops(parse_ref(args.b).run)
-        atomic_write_text(args.html, comparison_html(result.to_dict(), crops=crops))
+        atomic_write_text(args.html, comparison_html(result.to_dict(), crops=crops),
+                          follow_symlinks=True)
     return result.exit_code
 
 

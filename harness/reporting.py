@@ -151,7 +151,7 @@ def write_summaries(run_dir: str | Path, manifest: dict | None = None, *,
     results = pd.read_csv(run / "results.csv", dtype={"method": str, "sigma": str})
     if kind == "edges" and "bands" in results and bands and not results.empty:
         table = edge_band_stats(results, bands, resamples=resamples)
-        atomic_write_text(run / "edge_bands_stats.csv", table.to_csv(index=False))
+        atomic_write_text(run / "edge_bands_stats.csv", table.to_csv(index=False), inside=run)
         written.append("edge_bands_stats.csv")
     if kind == "recognition":
         names = ("regime_cells.csv", "regime_difference.csv")
@@ -173,7 +173,7 @@ def write_summaries(run_dir: str | Path, manifest: dict | None = None, *,
             if table.empty:
                 (run / name).unlink(missing_ok=True)
             else:
-                atomic_write_text(run / name, table.to_csv(index=False))
+                atomic_write_text(run / name, table.to_csv(index=False), inside=run)
                 written.append(name)
     return written
 

@@ -39,7 +39,7 @@ from harness.pipeline import check_methods, plugin_sources
 from harness.tasks import TASKS, TaskJob, panel_frames
 from scenes.fingerprint import code_fingerprint
 from scenes.spec import SceneSpec
-from scenes.store import atomic_write_bytes, atomic_write_text, cache_dir, sealed_json, unseal
+from scenes.store import atomic_write_bytes, atomic_write_text, check_root, sealed_json, unseal
 
 #: Version of the task-file layout; files of another version are computed again.
 TASK_SCHEMA = 3
@@ -168,48 +168,122 @@ def _read_task(path: Path, frame: _Frame, config_hash: str, digest: str, *,
     return data if problem is None else None
 
 
-def _claim(run_dir: Path, exp: Experiment, force: bool) -> None:
-    """Make ``run_dir`` this config's, refusing a folder that holds another config's run."""
+class _DamagedOwner(ValueError):
+    """``run.json`` exists but does not say which config owns the folder."""
+
+
+def _owner(run_dir: Path) -> dict | None:
+    """The folder's ``run.json`` record (``None`` when there is none), or
+    :class:`_DamagedOwner` naming the file and what is wrong with it."""
     owner = run_dir / "run.json"
-    if owner.exists():
-        try:
-            held = json.loads(owner.read_text())
-        except ValueError:
-            held = {}
-        same = isinstance(held, dict) and held.get("config_hash") == exp.config_hash
-        if not same and not force:
-            what = held.get("experiment", "?") if isinstance(held, dict) else "?"
-            raise ValueError(f"{run_dir} holds a run of another config ({what}, config hash "
-                             f"{held.get('config_hash') if isinstance(held, dict) else '?'}, "
-                             f"this one is {exp.config_hash}); choose another --out or "
-                             "pass --force to replace it")
-        if not same:
-            _clear(run_dir)
-    elif run_dir.is_dir() and any(p.name != ".lock" for p in run_dir.iterdir()):
-        if _legacy_run_of(run_dir, exp.name):
-            _clear(run_dir)  # a run of this experiment from before run folders were owned
-        elif not force:
-            raise ValueError(f"{run_dir} is not empty and is not a run folder; choose another "
-                             "--out or pass --force to replace its contents")
-        else:
-            _clear(run_dir)
-    atomic_write_text(owner, json.dumps({"experiment": exp.name,
-                                         "config_hash": exp.config_hash}, indent=1))
-
-
-def _legacy_run_of(run_dir: Path, name: str) -> bool:
+    if not owner.exists() and not owner.is_symlink():
+        return None
+    why = None
     try:
-        manifest = json.loads((run_dir / "manifest.json").read_text())
+        held = json.loads(owner.read_bytes())
+    except OSError as exc:
+        why = f"cannot be read ({exc.strerror})"
+    except UnicodeDecodeError:
+        why = "is not UTF-8 text"
+    except ValueError as exc:
+        why = f"is not valid JSON ({exc})"
+    else:
+        if not (isinstance(held, dict) and isinstance(held.get("experiment"), str)
+                and isinstance(held.get("config_hash"), str)):
+            why = "is not a run record (it lacks `experiment` or `config_hash`)"
+    if why is not None:
+        raise _DamagedOwner(f"{owner} {why}, so it does not say which config owns "
+                            f"{run_dir}; remove it or choose another --out")
+    return held
+
+
+def _harness_run(run_dir: Path) -> str | None:
+    """The experiment of a run of this harness found in ``run_dir`` by its manifest (a
+    folder from before run folders were owned, or whose run.json was lost), else None."""
+    try:
+        manifest = json.loads((run_dir / "manifest.json").read_bytes())
     except (OSError, ValueError):
+        return None
+    ok = isinstance(manifest, dict) and isinstance(manifest.get("experiment"), str) and (
+        "kind" in manifest and "config_hash" in manifest)
+    return manifest["experiment"] if ok else None
+
+
+#: What a run writes into its folder as folders, and the lock file.
+_SUBFOLDERS = ("tasks", "figures")
+
+
+def _claim_plan(run_dir: Path, exp: Experiment, force: bool) -> bool:
+    """Whether ``run_dir`` can be this config's and must be emptied first; a
+    ``ValueError`` (before anything is written) when it is refused.
+
+    Refused: a folder of another config's run (unless ``force``), a damaged ``run.json``
+    (unless ``force`` and the manifest shows a run of this harness), a lock or subfolder
+    that is a symbolic link or not what it should be (unless ``force``, which removes the
+    link, never what it points to), and, whatever ``force`` says, a non-empty folder that
+    holds no run of this harness: ``force`` replaces runs, not other people's files.
+    """
+    if not run_dir.exists():
         return False
-    return isinstance(manifest, dict) and manifest.get("experiment") == name
+    odd = [p for p in (run_dir / n for n in _SUBFOLDERS)
+           if p.is_symlink() or (p.exists() and not p.is_dir())]
+    lock = run_dir / ".lock"
+    if lock.is_symlink() or (lock.exists() and not lock.is_file()):
+        odd.append(lock)
+    try:
+        held = _owner(run_dir)
+    except _DamagedOwner:
+        if not (force and _harness_run(run_dir)):
+            raise
+        return True
+    if held is not None:
+        if held["config_hash"] != exp.config_hash:
+            if not force:
+                raise ValueError(f"{run_dir} holds a run of another config "
+                                 f"({held['experiment']}, config hash {held['config_hash']}, "
+                                 f"this one is {exp.config_hash}); choose another --out or "
+                                 "pass --force to replace it")
+            return True
+    elif any(p.name != ".lock" for p in run_dir.iterdir()):
+        found = _harness_run(run_dir)
+        if found is None:
+            raise ValueError(f"{run_dir} is not empty and holds no run of this harness (no "
+                             "run.json, no run manifest); refusing to use or empty it, even "
+                             "with --force: choose another --out")
+        if found != exp.name and not force:
+            raise ValueError(f"{run_dir} holds a run of another experiment ({found}); "
+                             "choose another --out or pass --force to replace it")
+        return True  # a run from before run folders were owned
+    if odd:
+        if not force:
+            raise ValueError(f"{odd[0]} is a symbolic link or not a folder of the run; "
+                             "nothing is written outside the run folder: remove it or pass "
+                             "--force to replace the run")
+        return True
+    return False
+
+
+def _write_owner(run_dir: Path, exp: Experiment, state: str) -> None:
+    """``run.json``: which config owns the folder, and whether a run is writing it
+    (``"running"``: a run that stopped without a word, killed, left its folder so)."""
+    atomic_write_text(run_dir / "run.json", json.dumps(
+        {"experiment": exp.name, "config_hash": exp.config_hash, "state": state}, indent=1),
+        inside=run_dir)
+
+
+def _remove(p: Path) -> None:
+    """Delete ``p``; a symbolic link is removed itself, never followed."""
+    if p.is_dir() and not p.is_symlink():
+        shutil.rmtree(p)
+    else:
+        p.unlink()
 
 
 def _clear(run_dir: Path) -> None:
+    """Empty a run folder (but its lock)."""
     for p in run_dir.iterdir():
-        if p.name == ".lock":
-            continue
-        shutil.rmtree(p) if p.is_dir() else p.unlink()
+        if p.name != ".lock" or p.is_symlink():
+            _remove(p)
 
 
 class _Signals:
@@ -258,31 +332,70 @@ def run_experiment(experiment: str | Path, *, seed: int | None = None,
     seed_list = tuple(seeds) if seeds is not None else tuple(first.seeds)
     if not seed_list:
         raise ValueError("`seeds` is empty")
+    check_run_size(first, seed_list)
     exps = {s: load_experiment(experiment, seed=s) for s in seed_list}
     exp = exps[seed_list[0]]
+    # Everything that can be refused is refused before anything is written: a plug-in
+    # that cannot be imported, a cache that cannot serve, a folder that is not ours.
+    check_methods(exp.methods, exp.pipeline)
+    root = str(check_root(cache_root))
     run_dir = _check_out(out) if out is not None else default_run_dir(exp.name, seed_list)
+    _claim_plan(run_dir, exp, force)
     run_dir.mkdir(parents=True, exist_ok=True)
-    lock = FileLock(str(run_dir / ".lock"))
+    lock_path = run_dir / ".lock"
+    if lock_path.is_symlink() or (lock_path.exists() and not lock_path.is_file()):
+        _remove(lock_path)  # only with force (else refused above): the link, not its target
+    had_lock = lock_path.exists()
+    lock = FileLock(str(lock_path))
     try:
         lock.acquire(timeout=0)
     except Timeout:
         raise ValueError(f"another `harness run` is using {run_dir}; wait for it or choose "
                          "another --out") from None
     try:
-        _claim(run_dir, exp, force)
-        return _run(exps, seed_list, run_dir, experiment, workers, dask, cache_root, quiet)
+        try:
+            clear = _claim_plan(run_dir, exp, force)  # again, now that no one else can
+        except ValueError:
+            lock.release()
+            if not had_lock:
+                lock_path.unlink(missing_ok=True)
+            raise
+        if clear:
+            _clear(run_dir)
+        _write_owner(run_dir, exp, "running")
+        out_dir = _run(exps, seed_list, run_dir, experiment, workers, dask, root, quiet)
+        _write_owner(run_dir, exp, "finished")
+        return out_dir
+    except (RunFailed, RunInterrupted):
+        _write_owner(run_dir, exp, "finished")  # the manifest says what is missing
+        raise
     finally:
-        lock.release()
+        if lock.is_locked:
+            lock.release()
+
+
+def check_run_size(exp: Experiment, seeds: Sequence[int]) -> int:
+    """The number of frames a run of ``exp`` over ``seeds`` makes, or ``ValueError``
+    when it exceeds :data:`harness.config.MAX_FRAMES` (counted before any spec is built
+    or anything written)."""
+    from harness.config import MAX_FRAMES
+
+    counts = exp.count if isinstance(exp.count, tuple) else (exp.count,)
+    per_seed = sum(counts) * (len(exp.clutter) if exp.clutter else 1)
+    total = per_seed * len(seeds)
+    if total > MAX_FRAMES:
+        raise ValueError(f"a run of {exp.name} over {len(seeds)} seed(s) makes {total} "
+                         f"frames ({per_seed} per seed); at most {MAX_FRAMES} per run: give "
+                         "fewer seeds or a smaller count")
+    return total
 
 
 def _run(exps: dict[int, Experiment], seed_list, run_dir: Path, source, workers, dask,
-         cache_root, quiet) -> Path:
+         root: str, quiet) -> Path:
     exp = exps[seed_list[0]]
-    check_methods(exp.methods, exp.pipeline)
     code = {**code_fingerprint(), "plugins": plugin_sources(exp.methods, exp.pipeline)}
     # Plug-ins live outside the fingerprinted packages: their source counts too.
     digest = code["digest"] + (f"+{code['plugins']}" if code["plugins"] else "")
-    root = str(Path(cache_root) if cache_root is not None else cache_dir())
     frames = [_Frame(s, spec) for s in seed_list for spec in exps[s].scene_specs()]
     tasks_dir = run_dir / "tasks"
     tasks_dir.mkdir(exist_ok=True)
@@ -324,7 +437,7 @@ def _run(exps: dict[int, Experiment], seed_list, run_dir: Path, source, workers,
                         {"schema": TASK_SCHEMA, "config_hash": exp.config_hash,
                          "code": digest, "scene": f.spec.name, "scene_hash": f.key,
                          "seed": f.seed, "spec": f.spec.to_dict(), "figures": names,
-                         "outcomes": [], "false_positives": [], **result}))
+                         "outcomes": [], "false_positives": [], **result}), inside=run_dir)
             finally:
                 results.close()  # stops the workers when the loop ended early
         except RunInterrupted as exc:
@@ -364,7 +477,8 @@ def _run(exps: dict[int, Experiment], seed_list, run_dir: Path, source, workers,
         from harness.reporting import write_summaries
 
         manifest["summaries"] = write_summaries(run_dir, manifest)
-    atomic_write_text(run_dir / "manifest.json", json.dumps(manifest, indent=1, default=str))
+    atomic_write_text(run_dir / "manifest.json", json.dumps(manifest, indent=1, default=str),
+                      inside=run_dir)
     if interrupted is not None:
         raise RunInterrupted(interrupted.signum,
                              f"interrupted; {len(finished)} of {len(frames)} tasks are kept "
@@ -403,7 +517,7 @@ def _edge_summary(run_dir: Path, exp: Experiment) -> None:
     for m, sub in results.groupby("method", sort=False):
         counts = [json.loads(x) for x in sub["sweep"]]
         out[m] = benchmark([np.asarray(c) for c in counts], exp.evaluation.thresholds)
-    atomic_write_text(run_dir / "edge_summary.json", json.dumps(out, indent=1))
+    atomic_write_text(run_dir / "edge_summary.json", json.dumps(out, indent=1), inside=run_dir)
 
 
 def _recognition_summary(run_dir: Path) -> None:
@@ -416,12 +530,12 @@ def _recognition_summary(run_dir: Path) -> None:
     if outcomes.empty:
         return
     atomic_write_text(run_dir / "table1_stats.csv",
-                      recognition_stats(outcomes, fps).to_csv(index=False))
+                      recognition_stats(outcomes, fps).to_csv(index=False), inside=run_dir)
 
 
 def _write_figures(run_dir: Path, figures: dict[str, bytes]) -> list[str]:
     for name, data in figures.items():
-        atomic_write_bytes(run_dir / "figures" / name, data)
+        atomic_write_bytes(run_dir / "figures" / name, data, inside=run_dir)
     return sorted(figures)
 
 
@@ -445,7 +559,7 @@ def _write_tables(run_dir: Path, frames, task_path, config_hash: str, digest: st
             table = pd.DataFrame(rows)
             if table.empty and name in COLUMNS:
                 table = pd.DataFrame(columns=COLUMNS[name])
-            atomic_write_text(run_dir / name, table.to_csv(index=False))
+            atomic_write_text(run_dir / name, table.to_csv(index=False), inside=run_dir)
         else:
             (run_dir / name).unlink(missing_ok=True)
     return finished

@@ -80,14 +80,56 @@ def _umask() -> int:
     return mask
 
 
-def atomic_write(path: str | os.PathLike, write: Callable[[BinaryIO], object]) -> Path:
+def write_target(path: str | os.PathLike, *, follow_symlinks: bool = False,
+                 inside: str | os.PathLike | None = None) -> Path:
+    """The file an atomic write of ``path`` replaces, or ``ValueError`` in one line.
+
+    Only regular files are replaced: a device (``/dev/null``, ``/dev/full``), a folder, a
+    pipe or a socket at ``path`` is refused. A symbolic link is refused too, unless
+    ``follow_symlinks``: then its target is written (and must itself be absent or a
+    regular file), and the link stays. With ``inside`` (a run folder), the path must lie
+    inside that folder and no folder between them may be a symbolic link, so that nothing
+    written lands outside it.
+    """
+    path = Path(path)
+    if inside is not None:
+        root = Path(inside)
+        try:
+            rel = path.relative_to(root)
+        except ValueError:
+            raise ValueError(f"{path} is outside {root}; refusing to write it") from None
+        if ".." in rel.parts:
+            raise ValueError(f"{path} leaves {root} ('..'); refusing to write it")
+        folder = root
+        for part in rel.parts[:-1]:
+            folder = folder / part
+            if folder.is_symlink():
+                raise ValueError(f"{folder} is a symbolic link; the folders of {root} must "
+                                 "be its own, so nothing is written outside it")
+    if path.is_symlink():
+        if not follow_symlinks:
+            raise ValueError(f"{path} is a symbolic link; refusing to replace it")
+        path = Path(os.path.realpath(path))
+    if path.exists() and not path.is_file():
+        what = "a folder" if path.is_dir() else "not a regular file (a device, pipe or socket)"
+        raise ValueError(f"{path} is {what}; refusing to replace it")
+    return path
+
+
+def atomic_write(path: str | os.PathLike, write: Callable[[BinaryIO], object], *,
+                 follow_symlinks: bool = False,
+                 inside: str | os.PathLike | None = None) -> Path:
     """Call ``write(fh)`` on a temporary file beside ``path``, then rename it to ``path``.
 
     The parent folder is created. On any error the temporary file is removed and
-    ``path`` is left as it was. The file's mode is ``0o666 & ~umask``.
+    ``path`` is left as it was. The file's mode is ``0o666 & ~umask``. Only a regular
+    file is ever replaced (see :func:`write_target` for ``follow_symlinks`` and
+    ``inside``).
     """
-    path = Path(path)
+    path = write_target(path, follow_symlinks=follow_symlinks, inside=inside)
     path.parent.mkdir(parents=True, exist_ok=True)
+    if inside is not None:  # the folders just made, or found, are checked again
+        path = write_target(path, inside=inside)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as fh:
@@ -100,14 +142,14 @@ def atomic_write(path: str | os.PathLike, write: Callable[[BinaryIO], object]) -
     return path
 
 
-def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
+def atomic_write_bytes(path: str | os.PathLike, data: bytes, **where: Any) -> Path:
     """Write ``data`` to ``path`` atomically (see :func:`atomic_write`)."""
-    return atomic_write(path, lambda fh: fh.write(data))
+    return atomic_write(path, lambda fh: fh.write(data), **where)
 
 
-def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
+def atomic_write_text(path: str | os.PathLike, text: str, **where: Any) -> Path:
     """Write ``text`` (UTF-8) to ``path`` atomically (see :func:`atomic_write`)."""
-    return atomic_write_bytes(path, text.encode())
+    return atomic_write_bytes(path, text.encode(), **where)
 
 
 def memo_key(name: str, fingerprint: str) -> str:

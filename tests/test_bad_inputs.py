@@ -893,6 +893,37 @@ def _cli_cases():
          ()),
         ("render-out-file", ["render", "ordnance", "--count", "1", "--out", "{tmp}/afile"], 2,
          "out", ()),
+        # issue 22: text encodings, a metric typo, documented bounds, bad caches
+        ("run-toml-bom", ["run", "{tmp}/bom.toml", "--out", "{tmp}/bom"], 2,
+         "bom.toml: [scenes].count: must be an integer from 1", ()),
+        ("run-toml-not-utf8", ["run", "{tmp}/latin1.toml", "--out", "{tmp}/l1"], 2,
+         "latin1.toml: not UTF-8", ()),
+        ("run-metrics-typo", ["run", "{tmp}/typo.toml", "--out", "{tmp}/typo"], 2,
+         "did you mean 'false_negatives'", ()),
+        ("run-count-huge", ["run", "{tmp}/huge.toml", "--out", "{tmp}/huge"], 2, "count", ()),
+        ("run-seeds-huge", ["run", "table1", "--seeds", "0-99999", "--out", "{tmp}/s"], 2,
+         "seeds", ()),
+        ("run-seeds-too-many-frames", ["run", "table1", "--seeds", "0-2000", "--out",
+                                       "{tmp}/s2"], 2, "frames", ()),
+        ("run-seed-huge", ["run", "table1", "--seed", str(2**40), "--out", "{tmp}/s3"], 2,
+         "seed", ()),
+        ("run-max-disparity-huge", ["run", "{tmp}/disp.toml", "--out", "{tmp}/disp"], 2,
+         "max_disparity", ()),
+        ("run-cache-file", ["run", "table1-ci", "--cache", "{tmp}/afile", "--out", "{tmp}/c"],
+         2, "is a file", ()),
+        ("render-cache-file", ["render", "ordnance", "--count", "1", "--cache", "{tmp}/afile",
+                               "--out", "{tmp}/rc"], 2, "is a file", ()),
+        ("render-count-huge", ["render", "ordnance", "--count", "10000000", "--out",
+                               "{tmp}/rh"], 2, "count", ()),
+        ("cache-verify-file", ["cache", "verify", "--cache", "{tmp}/afile"], 2, "is a file",
+         ()),
+        ("cache-info-file", ["cache", "info", "--cache", "{tmp}/afile"], 2, "is a file", ()),
+        ("cache-verify-run-missing", ["cache", "verify", "--cache", "{tmp}/emptycache",
+                                      "--run", "{tmp}/nope"], 2, "nope", ()),
+        ("compare-resamples-huge", ["compare", "{tmp}/runA", "{tmp}/runA", "--resamples",
+                                    "1000000000"], 2, "resamples", ()),
+        ("report-manifest-not-utf8", ["report", "{tmp}/badutf"], 2, "manifest.json", ()),
+        ("report-manifest-bom", ["report", "{tmp}/bomman"], 2, "results.csv", ()),
     ]
     usage = ()  # argparse's own errors: one line too (harness.cli._Parser)
     for id_, argv, match in (
@@ -920,6 +951,26 @@ def cli_tmp(tmp_path, monkeypatch):
     ci = (Path(harness.__file__).parent / "experiments" / "table1-ci.toml").read_text()
     (tmp_path / "bad.toml").write_text(re.sub(r"(?m)^count = .*$", "count = -4", ci))
     (tmp_path / "junk.toml").write_text("this is [[ not toml\n")
+    bad = re.sub(r"(?m)^count = .*$", "count = -4", ci)
+    (tmp_path / "bom.toml").write_bytes(b"\xef\xbb\xbf" + bad.encode())  # BOM: accepted
+    (tmp_path / "latin1.toml").write_bytes("# caf\xe9\n".encode("latin-1") + ci.encode())
+    shipped = Path(harness.__file__).parent / "experiments"
+    for name, extra in (("typo", '[metrics]\nfalse_negative = "higher"\n'),
+                        ("huge", "[scenes]\ncount = 10000000\n"),
+                        ("disp", "[pipeline]\nmax_disparity = 100000\n")):
+        (tmp_path / f"{name}.toml").write_text(
+            f'include = "table1-ci.toml"\nname = "{name}"\n{extra}')
+    (tmp_path / "table1-ci.toml").write_text((shipped / "table1-ci.toml").read_text())
+    (tmp_path / "table1.toml").write_text((shipped / "table1.toml").read_text())
+    badutf = tmp_path / "badutf"
+    badutf.mkdir()
+    (badutf / "manifest.json").write_bytes(b'{"kind": "recognition", "x": "\xff"}')
+    (badutf / "results.csv").write_text("a,b\n1,2\n")
+    bomman = tmp_path / "bomman"  # a BOM before a manifest is read past; its results are not
+    bomman.mkdir()
+    (bomman / "manifest.json").write_bytes(b"\xef\xbb\xbf" + json.dumps(
+        {"kind": "recognition", "experiment": "t"}).encode())
+    (bomman / "results.csv").write_text('method,frame\n"unterminated,0')
     trunc = tmp_path / "trunc"
     trunc.mkdir()
     (trunc / "manifest.json").write_text(json.dumps({"kind": "table1", "name": "t"}))

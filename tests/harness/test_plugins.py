@@ -171,3 +171,22 @@ def test_tune_gives_plugins_the_cue_search_only(tmp_path, frame_cache_root, exam
     same = table[table["method"] == "same"].set_index("cue_point")
     cols = ["false_negatives", "false_positives"]
     assert own[cols].equals(same[cols])
+
+
+@pytest.mark.parametrize("where", ["detector", "fill", "matcher"])
+def test_a_plugin_that_cannot_be_imported_is_refused_before_anything_is_written(
+        tmp_path, frame_cache_root, where):
+    toml = tmp_path / "plug.toml"
+    base = ('include = "table1-ci"\nname = "plug"\n[scenes]\ncount = 1\n'
+            '[[methods]]\nname = "2.0"\nsigma = 2.0\n')
+    bad = {"detector": '[[methods]]\nname = "mine"\ndetector = "no_such_module:detect"\n',
+           "fill": '[pipeline]\nfill = "no_such_module:fill"\n',
+           "matcher": '[pipeline]\nmatcher = "no_such_module:match"\n'}[where]
+    toml.write_text(base + bad)
+    out = tmp_path / "run"
+    with pytest.raises(ValueError, match="no_such_module"):
+        run_experiment(str(toml), out=out, workers=1, cache_root=frame_cache_root, quiet=True)
+    assert not out.exists()  # no run.json, no lock: the corrected config is not refused
+    toml.write_text(base)
+    run_experiment(str(toml), out=out, workers=1, cache_root=frame_cache_root, quiet=True)
+    assert (out / "results.csv").is_file()
