@@ -71,7 +71,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     try:
         run_dir = run_experiment(args.experiment, seed=args.seed, seeds=seeds, out=args.out,
                                  workers=args.workers, dask=args.dask, cache_root=args.cache,
-                                 quiet=args.quiet, force=args.force)
+                                 quiet=args.quiet, force=args.force,
+                                 time_limit=args.time_limit)
     except (RunFailed, RunInterrupted) as exc:
         print(f"harness run: {exc}", file=sys.stderr)
         return exit_code(exc)
@@ -293,6 +294,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true",
                    help="replace a run folder that holds another config's run")
     p.add_argument("--workers", type=int, default=None, help="local worker processes")
+    p.add_argument("--time-limit", type=float, default=600.0, metavar="SECONDS",
+                   help="seconds each plug-in call may take per frame before it is that "
+                        "method's failure (default 600)")
     p.add_argument("--dask", default=None, metavar="ADDRESS", help="Dask scheduler address")
     p.add_argument("--out", default=None, help="run folder (default runs/NAME-sSEED)")
     p.add_argument("--cache", default=None, help="frame cache folder")

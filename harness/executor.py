@@ -12,9 +12,12 @@ import ctypes
 import multiprocessing
 import os
 import signal
+import time
 import traceback
+from collections import deque
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -114,22 +117,84 @@ def run_tasks(fn: Callable, args: Sequence[Any], *, workers: int | None = None,
         bar.close()
 
 
-def _run_local(fn: Callable, args: Sequence[Any], workers: int, bar) -> Iterator:
+def _new_pool(workers: int) -> ProcessPoolExecutor:
     ctx = multiprocessing.get_context("spawn")
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init)
+    return ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init)
+
+
+def _workers(pool: ProcessPoolExecutor) -> list:
+    # As in _stop_pool: the executor's process table is the way to reach its workers.
+    return list(getattr(pool, "_processes", {}).values())
+
+
+def _dead_worker(procs: list) -> str:
+    """How a dead worker ended (its exit code or signal), as far as it is known."""
+    deadline = time.monotonic() + 2.0  # the broken pool's workers are on their way out
+    for p in procs:
+        p.join(max(0.0, deadline - time.monotonic()))
+        # The executor's own thread may reap it first; its exit code then shows shortly.
+        while p.exitcode is None and time.monotonic() < deadline:
+            time.sleep(0.01)
+        code = p.exitcode
+        if code not in (None, 0):
+            if code < 0:
+                try:
+                    return f"killed by {signal.Signals(-code).name}"
+                except ValueError:
+                    return f"killed by signal {-code}"
+            return f"exit code {code}"
+    return "how is not known"
+
+
+def _run_local(fn: Callable, args: Sequence[Any], workers: int, bar) -> Iterator:
+    """Tasks on a pool of ``workers`` processes, at most ``workers`` in flight.
+
+    A worker that dies (a segfault, the out-of-memory killer) breaks the whole pool and
+    every task in flight with it. Those tasks are then run again one at a time on a new
+    pool, so that the one that kills its worker is the only one lost (a ``WorkerDied``
+    error naming how it died) and the others finish; the rest continue as before.
+    """
+    pool = _new_pool(workers)
+    queue = deque(range(len(args)))
+    suspects: deque[int] = deque()
+    inflight: dict = {}
     finished = False
     try:
-        futures = {pool.submit(_guarded, fn, a): i for i, a in enumerate(args)}
-        pending = set(futures)
-        while pending:
-            done, pending = wait(pending, return_when=FIRST_COMPLETED)
+        while queue or suspects or inflight:
+            if suspects and not inflight:
+                i = suspects.popleft()
+                inflight[pool.submit(_guarded, fn, args[i])] = i
+            elif not suspects:
+                while queue and len(inflight) < workers:
+                    i = queue.popleft()
+                    inflight[pool.submit(_guarded, fn, args[i])] = i
+            alone = len(inflight) == 1  # a break now can only be this task's doing
+            procs = _workers(pool)  # the table is emptied when the pool breaks
+            done, _ = wait(inflight, return_when=FIRST_COMPLETED)
+            broken = False
             for fut in done:
-                bar.update()
+                i = inflight.pop(fut)
                 try:
                     value, err = fut.result()
-                except Exception as exc:  # the worker itself died
+                except BrokenProcessPool:
+                    broken = True
+                    if alone:
+                        bar.update()
+                        yield i, None, TaskError(
+                            "WorkerDied", f"the worker process died running this task "
+                                          f"({_dead_worker(procs)}); the other tasks are kept")
+                    else:
+                        suspects.append(i)
+                    continue
+                except Exception as exc:
                     value, err = None, TaskError(type(exc).__name__, str(exc))
-                yield futures[fut], value, err
+                bar.update()
+                yield i, value, err
+            if broken:
+                suspects.extend(inflight.values())  # in flight when the pool broke
+                inflight.clear()
+                _stop_pool(pool)
+                pool = _new_pool(workers)
         finished = True
     finally:
         if finished:

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from harness import plugins
+from harness import plugins, sandbox
 from rangescale import (
     FILL_METHODS,
     ScaleBank,
@@ -299,18 +299,34 @@ def run_method(m: Method, cfg: PipelineConfig, image: np.ndarray, range_m: np.nd
                fx: float, *, need_gradients: bool):
     """One method's output on one frame, checked against the protocol.
 
-    Raises :class:`MethodError` (one line naming the method) when the detector raises or
-    breaks the protocol.
+    Raises :class:`MethodError` (one line naming the method) when the detector raises,
+    writes into its (read-only) inputs, breaks the protocol (NaN or infinite magnitudes
+    included), or, for a plug-in, kills its process or passes its time limit
+    (:mod:`harness.sandbox`).
     """
-    fn, params = method_call(m, cfg)
+    # Every method gets its own read-only copies: one that writes into its inputs fails
+    # in its own name and cannot change what the methods after it see.
+    image, range_m = _readonly_copy(image, image.dtype), _readonly_copy(range_m, np.float32)
     try:
-        out = fn(image, range_m.astype(np.float32, copy=False), fx=fx, **params)
-        out = check_output(out, image.shape, need_gradients=need_gradients,
-                           name=f"detector {m.detector or fn.__name__!r}")
-        return out
+        if m.detector:  # a user's code: in the plug-in process, with a time limit
+            name = f"detector {m.detector!r}"
+            out = sandbox.call(m.detector, "detector", image, range_m, fx=fx, **dict(m.params))
+        else:
+            fn, params = method_call(m, cfg)
+            name = f"detector {fn.__name__!r}"
+            out = fn(image, range_m, fx=fx, **params)
+        return check_output(out, image.shape, need_gradients=need_gradients, name=name)
+    except sandbox.PluginError as exc:
+        raise MethodError(f"method {m.name!r} failed: {exc}") from exc
     except Exception as exc:
         text = f"{type(exc).__name__}: {exc}".splitlines()[0]
         raise MethodError(f"method {m.name!r} failed: {text}") from exc
+
+
+def _readonly_copy(a: np.ndarray, dtype) -> np.ndarray:
+    out = np.array(a, dtype=dtype, copy=True, order="C")
+    out.flags.writeable = False
+    return out
 
 
 def _range_key(frame_key: str, cfg: PipelineConfig) -> str:
@@ -341,8 +357,8 @@ def frame_range(frame: Frame, cfg: PipelineConfig, *, frame_key: str | None = No
     rig = frame.stereo_rig
 
     def build() -> np.ndarray:
-        match = plugins.resolve(cfg.matcher, "matcher")
-        disp = match(frame.left, frame.right, cfg.max_disparity, window=cfg.stereo_window)
+        disp = plugins.match(cfg.matcher, frame.left, frame.right, cfg.max_disparity,
+                             window=cfg.stereo_window)
         values = np.where(disp.valid, disp.values, np.nan)
         r = range_from_disparity(values, rig)
         filled = plugins.fill(r, disp.valid & np.isfinite(r), cfg.fill)
@@ -512,11 +528,15 @@ def recognise(frame: Frame, methods: tuple[Method, ...], cfg: PipelineConfig,
         t = time.perf_counter()
         try:
             res = run_method(m, cfg, frame.left, range_m, fx, need_gradients=True)
+            out[m.name] = find_ordnance(res.edges, res.orientation, range_m, fx,
+                                        magnitude=res.magnitude, cues=cfg.cues)
         except MethodError as exc:
             errors[m.name] = str(exc)
             continue
-        out[m.name] = find_ordnance(res.edges, res.orientation, range_m, fx,
-                                    magnitude=res.magnitude, cues=cfg.cues)
+        except (ValueError, TypeError) as exc:  # its output, refused by the recognizer
+            errors[m.name] = (f"method {m.name!r} failed: {type(exc).__name__}: "
+                              f"{exc}".splitlines()[0])
+            continue
         times[m.name] = time.perf_counter() - t
     for m in methods:
         if m.union:

@@ -91,9 +91,27 @@ def source_of(fn: Callable) -> str:
 
 def fill(range_m, valid, method: str):
     """Fill holes with a built-in method name (:data:`rangescale.FILL_METHODS`) or a
-    plug-in ``fill(range_m, valid) -> filled``."""
+    plug-in ``fill(range_m, valid) -> filled`` (run in the plug-in process,
+    :mod:`harness.sandbox`)."""
     from rangescale import FILL_METHODS
 
     if method in FILL_METHODS:
         return fill_holes(range_m, valid, method=method)
-    return resolve(method, "fill")(range_m, valid)
+    return _external("fill", method, range_m, valid)
+
+
+def match(ref: str, left, right, max_disparity: int, *, window: int):
+    """Stereo disparity from the built-in matcher or a plug-in ``matcher(left, right,
+    max_disparity, *, window) -> Disparity`` (run in the plug-in process)."""
+    if ref in BUILTINS["matcher"]:
+        return BUILTINS["matcher"][ref](left, right, max_disparity, window=window)
+    return _external("matcher", ref, left, right, max_disparity, window=window)
+
+
+def _external(kind: str, ref: str, *args, **kwargs):
+    from harness import sandbox
+
+    try:
+        return sandbox.call(ref, kind, *args, **kwargs)
+    except sandbox.PluginError as exc:
+        raise ValueError(f"{kind} {ref!r} failed: {exc}") from None

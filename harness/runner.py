@@ -36,6 +36,7 @@ from filelock import FileLock, Timeout
 from harness.config import Experiment, load_experiment
 from harness.executor import run_tasks
 from harness.pipeline import check_methods, plugin_sources
+from harness.sandbox import DEFAULT_TIME_LIMIT, check_time_limit
 from harness.tasks import TASKS, TaskJob, panel_frames
 from scenes.fingerprint import code_fingerprint
 from scenes.spec import SceneSpec
@@ -312,8 +313,11 @@ def run_experiment(experiment: str | Path, *, seed: int | None = None,
                    seeds: Sequence[int] | None = None, out: str | Path | None = None,
                    workers: int | None = None, dask: str | None = None,
                    cache_root: str | Path | None = None, quiet: bool = False,
-                   force: bool = False) -> Path:
+                   force: bool = False, time_limit: float = DEFAULT_TIME_LIMIT) -> Path:
     """Run (or resume) an experiment on one seed or several; return the run folder.
+
+    ``time_limit`` is the seconds each plug-in call may take (:mod:`harness.sandbox`);
+    a call past it is that method's failure on that frame.
 
     Raises
     ------
@@ -332,6 +336,7 @@ def run_experiment(experiment: str | Path, *, seed: int | None = None,
     seed_list = tuple(seeds) if seeds is not None else tuple(first.seeds)
     if not seed_list:
         raise ValueError("`seeds` is empty")
+    time_limit = check_time_limit(time_limit, "--time-limit")
     check_run_size(first, seed_list)
     exps = {s: load_experiment(experiment, seed=s) for s in seed_list}
     exp = exps[seed_list[0]]
@@ -363,7 +368,8 @@ def run_experiment(experiment: str | Path, *, seed: int | None = None,
         if clear:
             _clear(run_dir)
         _write_owner(run_dir, exp, "running")
-        out_dir = _run(exps, seed_list, run_dir, experiment, workers, dask, root, quiet)
+        out_dir = _run(exps, seed_list, run_dir, experiment, workers, dask, root, quiet,
+                       time_limit)
         _write_owner(run_dir, exp, "finished")
         return out_dir
     except (RunFailed, RunInterrupted):
@@ -391,7 +397,7 @@ def check_run_size(exp: Experiment, seeds: Sequence[int]) -> int:
 
 
 def _run(exps: dict[int, Experiment], seed_list, run_dir: Path, source, workers, dask,
-         root: str, quiet) -> Path:
+         root: str, quiet, time_limit: float) -> Path:
     exp = exps[seed_list[0]]
     code = {**code_fingerprint(), "plugins": plugin_sources(exp.methods, exp.pipeline)}
     # Plug-ins live outside the fingerprinted packages: their source counts too.
@@ -407,7 +413,8 @@ def _run(exps: dict[int, Experiment], seed_list, run_dir: Path, source, workers,
             if _read_task(task_path(f), f, exp.config_hash, digest) is None]
     reused = len(frames) - len(todo)
     panels = {frames[i] for i in panel_frames(exp.kind, [f.spec for f in frames])}
-    jobs = [TaskJob(exps[f.seed], f.spec, f.seed, root, artefacts=f in panels) for f in todo]
+    jobs = [TaskJob(exps[f.seed], f.spec, f.seed, root, artefacts=f in panels,
+                    time_limit=time_limit) for f in todo]
     failures: list[dict] = []
     interrupted: RunInterrupted | None = None
     stopped_early = False
@@ -466,7 +473,8 @@ def _run(exps: dict[int, Experiment], seed_list, run_dir: Path, source, workers,
                   "missing": [f.key for f in frames
                               if f.key not in finished and f.key not in failed_keys]},
         "code": code, "git_revision": code["git_revision"], "packages": _versions(),
-        "executor": {"dask": dask} if dask else {"workers": workers},
+        "executor": {**({"dask": dask} if dask else {"workers": workers}),
+                     "time_limit_s": time_limit},
         "timings": {"wall_s": round(elapsed, 3), "tasks_run": len(todo) - len(failures),
                     "tasks_reused": reused,
                     "peak_worker_memory_mb": round(peak_mb, 1) if peak_mb else None},
@@ -497,14 +505,31 @@ def _all_alike(failures: list[dict], completed: int, total: int) -> bool:
 
 
 def _failure_text(failures: list[dict], total: int, run_dir: Path, stopped: bool) -> str:
-    f = failures[0]
-    head = (f"the first {len(failures)} tasks all failed alike; stopped the run"
-            if stopped else f"{len(failures)} of {total} tasks failed")
-    names = ", ".join(x["scene"] or x["scene_hash"] for x in failures[:5])
-    tb = "\n".join("    " + line for line in f.get("traceback", "").splitlines())
-    return (f"{head} ({names}); the others are kept in {run_dir}\n"
-            f"  first failure, {f['scene'] or f['scene_hash']}: {f['type']}: {f['message']}"
-            + (f"\n{tb}" if tb else ""))
+    """The run's failures: tasks that failed whole, then each method that failed, in one
+    line naming it (its first error, and on how many frames)."""
+    tasks = [f for f in failures if not f.get("method")]
+    methods: dict[str, list[dict]] = {}
+    for f in failures:
+        if f.get("method"):
+            methods.setdefault(f["method"], []).append(f)
+    parts = []
+    if tasks:
+        names = ", ".join(x["scene"] or x["scene_hash"] for x in tasks[:5])
+        parts.append(f"the first {len(tasks)} tasks all failed alike; stopped the run "
+                     f"({names})" if stopped else f"{len(tasks)} of {total} tasks failed "
+                     f"({names})")
+    if methods:
+        parts.append(f"{len(methods)} method(s) failed: " + ", ".join(
+            f"{m} on {len(fs)} of {total} frames" for m, fs in methods.items()))
+    lines = [f"{'; '.join(parts)}; the others are kept in {run_dir}"]
+    if tasks:
+        f = tasks[0]
+        lines.append(f"  first failure, {f['scene'] or f['scene_hash']}: {f['type']}: "
+                     f"{f['message']}")
+        lines += ["    " + line for line in f.get("traceback", "").splitlines()]
+    for fs in methods.values():
+        lines.append(f"  {fs[0]['message']}")
+    return "\n".join(lines)
 
 
 def _edge_summary(run_dir: Path, exp: Experiment) -> None:

@@ -34,6 +34,7 @@ from harness.pipeline import (
     scale_constant,
     scale_facts,
 )
+from harness.sandbox import DEFAULT_TIME_LIMIT, time_limit
 from harness.scoring import score_frame
 from reports._io import encode_png
 from scenes import frame_cache
@@ -44,14 +45,15 @@ from scenes.spec import SceneSpec
 @dataclass(frozen=True)
 class TaskJob:
     """What a worker needs for one frame: the experiment, the frame's spec, the seed of
-    the experiment it belongs to, the frame cache's root, and whether to return the
-    figure data of this frame."""
+    the experiment it belongs to, the frame cache's root, whether to return the figure
+    data of this frame, and the time limit of each plug-in call in seconds."""
 
     experiment: Experiment
     spec: SceneSpec
     seed: int
     cache_root: str
     artefacts: bool = False
+    time_limit: float = DEFAULT_TIME_LIMIT
 
 
 def render_frame(job: tuple[dict, str]) -> str:
@@ -338,10 +340,14 @@ def salience_task(job: TaskJob) -> dict:
     objects = frame.edges_occluding & np.isin(frame.instance, sought)
     # Silhouettes of objects: the object-side contour and the ground pixels beside it.
     near = cv2.dilate(objects.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
-    rows, figures = [], {}
+    rows, figures, errors = [], {}, {}
     for i, m in enumerate(exp.methods):
-        res = run_method(m, exp.pipeline, frame.left, range_m, frame.rig["fx"],
-                         need_gradients=True)
+        try:
+            res = run_method(m, exp.pipeline, frame.left, range_m, frame.rig["fx"],
+                             need_gradients=True)
+        except MethodError as exc:  # costs this method's rows only
+            errors[m.name] = str(exc)
+            continue
         chains = link_edges(res.edges)
         keep = chains.sizes >= ev.min_chain
         sal = chain_salience(chains, res.magnitude, res.orientation, range_m, frame.rig["fx"])
@@ -353,7 +359,7 @@ def salience_task(job: TaskJob) -> dict:
                          **{name: float(v[k]) for name, v in sal.to_dict().items()}})
         if job.artefacts and i == 0:
             figures.update(_salience_figures(frame, chains, sal))
-    return {"rows": rows, "figures": figures}
+    return {"rows": rows, "figures": figures, "method_errors": errors}
 
 
 def _salience_figures(frame: Frame, chains, sal, top: int = 15) -> dict:
@@ -396,9 +402,8 @@ def holes_task(job: TaskJob) -> dict:
     points = [(m, f) for m in ev.hole_models for f in ev.fractions]
     matcher_valid = None
     if ev.matcher_holes:
-        match = plugins.resolve(cfg.matcher, "matcher")
-        matcher_valid = match(frame.left, frame.right, cfg.max_disparity,
-                              window=cfg.stereo_window).valid
+        matcher_valid = plugins.match(cfg.matcher, frame.left, frame.right,
+                                      cfg.max_disparity, window=cfg.stereo_window).valid
         points.append(("matcher", float(1 - matcher_valid[hit].mean())))
     rows = []
     for model, fraction in points:
@@ -440,7 +445,8 @@ class _Measured:
     task: object
 
     def __call__(self, job: TaskJob) -> dict:
-        out = self.task(job)
+        with time_limit(job.time_limit):
+            out = self.task(job)
         out["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
         return out
 

@@ -124,10 +124,12 @@ def classical(image, range_m, *, fx: float, operator: str = "sobel",
 
 def check_output(result: object, shape: tuple[int, int], *, need_gradients: bool,
                  name: str = "detector") -> EdgeResult | NDArray[np.bool_]:
-    """Return a detector's ``result`` if it keeps the protocol, else raise ``TypeError``.
+    """Return a detector's ``result`` if it keeps the protocol, else raise.
 
     ``need_gradients``: only an :class:`EdgeResult` will do (recognition); otherwise a
-    (H, W) bool array is accepted too.
+    (H, W) bool array is accepted too. ``TypeError`` for the wrong kind of result, shape
+    or dtype; ``ValueError`` for NaN or infinite magnitudes or gradients (what would
+    otherwise fail later, in the recognizer, without the detector's name).
     """
     if isinstance(result, EdgeResult):
         for field in ("edges", "magnitude", "gx", "gy"):
@@ -135,6 +137,17 @@ def check_output(result: object, shape: tuple[int, int], *, need_gradients: bool
             if a.shape != shape:
                 raise TypeError(f"{name} returned an EdgeResult whose `{field}` has shape "
                                 f"{a.shape}, expected {shape}")
+            if field == "edges":
+                if a.dtype != np.bool_:
+                    raise TypeError(f"{name} returned an EdgeResult whose `edges` is "
+                                    f"{a.dtype}, expected bool")
+            elif a.dtype.kind not in "uif":
+                raise TypeError(f"{name} returned an EdgeResult whose `{field}` is "
+                                f"{a.dtype}, expected real numbers")
+            elif not np.isfinite(a).all():
+                bad = int(np.count_nonzero(~np.isfinite(a)))
+                raise ValueError(f"{name} returned an EdgeResult whose `{field}` holds NaN "
+                                 f"or infinite values ({bad} pixels)")
         return result
     if need_gradients:
         raise TypeError(f"{name} returned {type(result).__name__}; recognition needs a "

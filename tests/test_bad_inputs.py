@@ -442,6 +442,16 @@ def _error_cases():
         EDGES, (16, 16), need_gradients=True), TypeError, "detector")
     add("check_output-result-EdgeResult-shape", lambda: detectors.check_output(
         res, (8, 8), need_gradients=True, name="my_detector"), TypeError, "my_detector")
+    import dataclasses
+
+    for field, value, exc in (("magnitude", np.full((16, 16), np.nan, np.float32), ValueError),
+                              ("gx", np.full((16, 16), np.inf, np.float32), ValueError),
+                              ("gy", np.full((16, 16), "x"), TypeError),
+                              ("edges", np.zeros((16, 16), np.float32), TypeError)):
+        bad = dataclasses.replace(res, **{field: value})
+        add(f"check_output-result-{field}-{np.asarray(value).dtype}",
+            lambda b=bad: detectors.check_output(b, (16, 16), need_gradients=True,
+                                                 name="mine"), exc, field)
 
     # Files hardened elsewhere (edges.py, scale.py, lindeberg.py, baselines.py): a few
     # cases; those that fail today are xfail with the fix they need.

@@ -4,10 +4,8 @@ enforced per method, and failures that name the method and keep the others."""
 from __future__ import annotations
 
 import shutil
-import sys
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 import pytest
 
@@ -45,17 +43,21 @@ def test_plugins_run_in_table1_ci_and_compare(tmp_path, frame_cache_root, exampl
     assert same.pairs[0].mcnemar.pvalue == 1.0
 
 
-def _bad_detectors(name: str):
-    def raises(image, range_m, *, fx):
-        raise RuntimeError("my detector broke")
+BAD_DETECTORS = {
+    "raises": "def detect(image, range_m, *, fx):\n    raise RuntimeError('my detector broke')\n",
+    "wrong_shape": "def detect(image, range_m, *, fx):\n    return np.zeros((3, 3), bool)\n",
+    "not_a_result": "def detect(image, range_m, *, fx):\n    return 'edges'\n",
+}
 
-    def wrong_shape(image, range_m, *, fx):
-        return np.zeros((3, 3), bool)
 
-    def not_a_result(image, range_m, *, fx):
-        return "edges"
-
-    return {"raises": raises, "wrong_shape": wrong_shape, "not_a_result": not_a_result}[name]
+def plugin_module(tmp_path: Path, monkeypatch, name: str, source: str) -> str:
+    """A plug-in module file on the path (plug-ins run in their own process, which
+    imports them by name); ``name`` is unique per test, since that process lives on."""
+    folder = tmp_path / "plugins"
+    folder.mkdir(exist_ok=True)
+    (folder / f"{name}.py").write_text("import numpy as np\n\n" + source)
+    monkeypatch.syspath_prepend(str(folder))
+    return name
 
 
 @pytest.mark.parametrize("bad, message", [
@@ -65,13 +67,11 @@ def _bad_detectors(name: str):
 ])
 def test_a_broken_detector_fails_in_one_line_and_the_others_are_kept(
         tmp_path, frame_cache_root, monkeypatch, bad, message):
-    mod = type(sys)("broken_plugin")
-    mod.detect = _bad_detectors(bad)
-    monkeypatch.setitem(sys.modules, "broken_plugin", mod)
+    mod = plugin_module(tmp_path, monkeypatch, f"broken_plugin_{bad}", BAD_DETECTORS[bad])
     path = tmp_path / "broken.toml"
     path.write_text('include = "table1-ci"\nname = "broken"\n[scenes]\ncount = 2\n'
                     '[[methods]]\nname = "2.0"\nsigma = 2.0\n'
-                    '[[methods]]\nname = "mine"\ndetector = "broken_plugin:detect"\n')
+                    f'[[methods]]\nname = "mine"\ndetector = "{mod}:detect"\n')
     with pytest.raises(RunFailed) as info:
         run_experiment(str(path), out=tmp_path / "run", workers=1,
                        cache_root=frame_cache_root, quiet=True)
@@ -108,36 +108,38 @@ def test_resolve_names_builtins_entry_points_and_references():
 
 def test_plugin_filler_and_matcher_run_in_the_holes_experiment(tmp_path, frame_cache_root,
                                                                monkeypatch):
-    from rangescale import stereo_match
+    calls = tmp_path / "calls.txt"
+    mod = plugin_module(tmp_path, monkeypatch, "my_holes_plugin", f"""
+from rangescale import stereo_match
 
-    calls = {"fill": 0, "match": 0}
-    mod = type(sys)("my_holes_plugin")
+def _called(what):
+    with open({str(calls)!r}, "a") as fh:
+        fh.write(what + "\\n")
 
-    def fill(range_m, valid):  # the median of the valid range everywhere else
-        calls["fill"] += 1
-        out = np.array(range_m, float)
-        out[~valid] = np.median(out[valid])
-        return out
+def fill(range_m, valid):  # the median of the valid range everywhere else
+    _called("fill")
+    out = np.array(range_m, float)
+    out[~valid] = np.median(out[valid])
+    return out
 
-    def match(left, right, max_disparity, *, window=7):
-        calls["match"] += 1
-        return stereo_match(left, right, max_disparity, window=window)
-
-    mod.fill, mod.match = fill, match
-    monkeypatch.setitem(sys.modules, "my_holes_plugin", mod)
+def match(left, right, max_disparity, *, window=7):
+    _called("match")
+    return stereo_match(left, right, max_disparity, window=window)
+""")
     path = tmp_path / "holes-plug.toml"
     path.write_text('include = "holes-ci"\nname = "holes-plug"\n'
-                    '[pipeline]\nmatcher = "my_holes_plugin:match"\n'
-                    '[evaluation]\nfills = ["nearest", "my_holes_plugin:fill"]\n'
+                    f'[pipeline]\nmatcher = "{mod}:match"\n'
+                    f'[evaluation]\nfills = ["nearest", "{mod}:fill"]\n'
                     '[scenes]\nfamily = ["table1"]\ncount = [1]\n')
     run = run_experiment(str(path), out=tmp_path / "run", workers=1,
                          cache_root=frame_cache_root, quiet=True)
     results = pd.read_csv(run / "results.csv")
-    assert set(results["fill"]) == {"nearest", "my_holes_plugin:fill"}
-    assert calls["match"] == 1 and calls["fill"] > 0
+    assert set(results["fill"]) == {"nearest", f"{mod}:fill"}
+    made = calls.read_text().split()
+    assert made.count("match") == 1 and made.count("fill") > 0
     err = results.groupby("fill")["range_rel_error"].mean()
     # A constant fill is a worse guess of a ground plane's range than the nearest pixel.
-    assert err["my_holes_plugin:fill"] > err["nearest"]
+    assert err[f"{mod}:fill"] > err["nearest"]
 
 
 def test_tune_gives_plugins_the_cue_search_only(tmp_path, frame_cache_root, examples_on_path):

@@ -142,3 +142,20 @@ def test_unknown_experiment_lists_shipped(tmp_path):
                            str(tmp_path)], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2
     assert "did you mean 'table1'" in proc.stderr and proc.stderr.count("\n") == 1
+
+
+@pytest.mark.parametrize("workers", [2, 3])
+def test_a_task_that_kills_its_worker_costs_only_itself(workers):
+    """A segfault or the OOM killer breaks the whole process pool: the tasks in flight are
+    run again one by one, so the one that kills its worker is the only one lost."""
+    from harness.executor import run_tasks
+
+    # eval is a builtin, so the spawned workers can unpickle it; one task exits hard.
+    jobs = ["2 + 2", "3 * 3", "__import__('os')._exit(7)", "10 - 1", "sum(range(5))",
+            "__import__('time').sleep(0.2) or 6"]
+    got = {i: (value, err) for i, value, err in run_tasks(eval, jobs, workers=workers,
+                                                          quiet=True)}
+    assert sorted(got) == list(range(len(jobs)))
+    assert {i: v for i, (v, e) in got.items() if e is None} == {0: 4, 1: 9, 3: 9, 4: 10, 5: 6}
+    err = got[2][1]
+    assert err.type == "WorkerDied" and "exit code 7" in err.message
