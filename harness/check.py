@@ -9,6 +9,10 @@ A baseline is JSON::
 
 What is compared, and how:
 
+- The run folder is read and validated as ``harness compare`` reads it
+  (:func:`harness.runfolder.load_recognition_run`): a damaged, truncated or inconsistent
+  table is invalid input (exit 2). A partial run (interrupted, tasks or methods failed)
+  is a change: it never passes.
 - ``experiment`` must match: a run of another experiment is the wrong argument, not a
   changed result (``ValueError``, exit 2).
 - ``seed``, ``frame_seeds``, ``frames`` (frames with results), ``objects`` (their objects)
@@ -34,8 +38,6 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Literal
-
-import pandas as pd
 
 from rangescale._validate import positive
 
@@ -113,7 +115,8 @@ def _short(value: object) -> str:
 
 @dataclass(frozen=True)
 class RunSummary:
-    """What a check compares, read from a run folder."""
+    """What a check compares, read from a run folder; ``partial`` says why the run is
+    partial ("" when it is complete)."""
 
     experiment: str
     seed: int
@@ -123,27 +126,23 @@ class RunSummary:
     failures: list[str]
     metrics: dict[str, dict[str, int]]
     directions: dict[str, str]
+    partial: str = ""
 
 
 def read_run(run_dir: str | Path) -> RunSummary:
-    """Read ``manifest.json`` and ``results.csv`` of a recognition run.
+    """Read a recognition run through :func:`harness.runfolder.load_recognition_run`
+    (the tables ``harness compare`` reads, validated the same way).
 
-    Raises ``FileNotFoundError`` when either is missing and ``ValueError`` when the run is
-    not a recognition run, lacks a metric column, or declares a direction other than
-    ``"lower"`` / ``"higher"``. A run whose every task failed (an empty ``results.csv``)
-    has no methods, zero frames and zero objects.
+    Raises ``FileNotFoundError`` when a file is missing and ``ValueError`` when the run is
+    not a recognition run, a file is damaged or the tables disagree, a metric column is
+    missing, or a direction is other than ``"lower"`` / ``"higher"``. A run whose every
+    task failed (an empty ``results.csv``) has no methods, zero frames and zero objects.
     """
+    from harness.runfolder import load_recognition_run
+
     run = Path(run_dir)
-    for name in ("manifest.json", "results.csv"):
-        if not (run / name).is_file():
-            raise FileNotFoundError(f"no {name} in run folder {str(run)!r}")
-    manifest = json.loads((run / "manifest.json").read_text())
-    if not isinstance(manifest, dict):
-        raise ValueError(f"{run / 'manifest.json'} must hold a JSON object")
-    kind = manifest.get("kind", "recognition")
-    if kind != "recognition":
-        raise ValueError(f"harness check compares recognition runs; {str(run)!r} is a "
-                         f"{kind!r} run")
+    files = load_recognition_run(run)
+    manifest = files.manifest
     missing = [k for k in ("experiment", "seed", "frame_seeds", "config") if k not in manifest]
     if missing:
         raise ValueError(f"{run / 'manifest.json'} lacks keys {missing}")
@@ -156,10 +155,7 @@ def read_run(run_dir: str | Path) -> RunSummary:
         if sense not in ("lower", "higher"):
             raise ValueError(f"metric {metric!r} of the run must be 'lower' or 'higher' "
                              f"(is better), got {sense!r}")
-    try:
-        results = pd.read_csv(run / "results.csv", dtype={"method": str, "scene_hash": str})
-    except pd.errors.EmptyDataError:
-        results = pd.DataFrame()
+    results = files.results
     metrics: dict[str, dict[str, int]] = {}
     frames = objects = 0
     if not results.empty:
@@ -169,14 +165,13 @@ def read_run(run_dir: str | Path) -> RunSummary:
         # a metric of the run is the per-frame column summed over frames, per method
         table = results.groupby("method", sort=False)[list(directions)].sum()
         metrics = {str(m): {k: int(table.loc[m, k]) for k in directions} for m in table.index}
-        key = "scene_hash" if "scene_hash" in results else "scene"
-        per_frame = results.drop_duplicates(key)
+        per_frame = results.drop_duplicates(["seed", "scene_hash"])
         frames, objects = len(per_frame), int(per_frame["objects"].sum())
     failures = sorted(str(f.get("scene", f.get("scene_hash"))) for f in manifest.get(
-        "failures", []))
+        "failures", []) if not f.get("method"))
     return RunSummary(str(manifest["experiment"]), int(manifest["seed"]),
                       [int(s) for s in manifest["frame_seeds"]], frames, objects, failures,
-                      metrics, directions)
+                      metrics, directions, files.status.note)
 
 
 def _count(value, name: str) -> int:
@@ -293,7 +288,8 @@ def check_run(run_dir: str | Path, baseline_path: str | Path) -> CheckResult:
     if unknown:
         raise ValueError(f"baseline metrics {unknown} are not declared in the run's "
                          f"[metrics] ({sorted(run.directions)})")
-    out = [_exact("seed", baseline["seed"], run.seed),
+    out = [Finding("run", "complete", "partial", "changed", run.partial)] if run.partial else []
+    out += [_exact("seed", baseline["seed"], run.seed),
            _exact("frame_seeds", baseline["frame_seeds"], run.frame_seeds),
            _exact("frames", baseline["frames"], run.frames),
            _exact("objects", baseline["objects"], run.objects)]

@@ -1,12 +1,17 @@
 """The ``harness`` command line.
 
-Every subcommand returns an exit code; bad input (``ValueError``/``TypeError``) and
-missing files become one line on stderr and exit 2, never a traceback.
+Every subcommand returns an exit code; bad input (``ValueError``/``TypeError``), missing
+files and the file system's refusals (read-only, full, a file-size limit) become one line
+on stderr and exit 2, never a traceback. A closed standard output (``| head``) does not
+change the exit code.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
+import os
 import sys
 from collections.abc import Sequence
 
@@ -76,6 +81,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
     except (RunFailed, RunInterrupted) as exc:
         print(f"harness run: {exc}", file=sys.stderr)
         return exit_code(exc)
+    except OSError as exc:  # the disk filled or refused mid-run: what finished is kept
+        print(f"harness run: error: {_os_error(exc)}; finished tasks are kept: free the "
+              "space (or fix the folder) and run the same command again to resume",
+              file=sys.stderr)
+        return 2
     print(f"results: {run_dir / 'results.csv'}")
     return 0
 
@@ -235,7 +245,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     from scenes.store import atomic_write_bytes, atomic_write_text
 
     result = compare(args.a, args.b, alpha=args.alpha, resamples=args.resamples,
-                     seed=args.seed)
+                     seed=args.seed, allow_partial=args.allow_partial)
     print(result.to_markdown())
     if args.json:
         atomic_write_text(args.json, result.to_json() + "\n", follow_symlinks=True)
@@ -254,6 +264,41 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         atomic_write_text(args.html, comparison_html(result.to_dict(), crops=crops),
                           follow_symlinks=True)
     return result.exit_code
+
+
+class _PipeSafe(io.TextIOBase):
+    """Standard output that goes quiet when its reader has gone (``harness compare |
+    head``): the command still writes its files and keeps its exit code, instead of a
+    BrokenPipeError that a CI job would read as exit 1."""
+
+    def __init__(self, real):
+        self.real = real
+
+    def writable(self) -> bool:
+        return True
+
+    def write(self, text: str) -> int:
+        try:
+            self.real.write(text)
+        except BrokenPipeError:
+            self._quiet()
+        return len(text)
+
+    def flush(self) -> None:
+        try:
+            self.real.flush()
+        except BrokenPipeError:
+            self._quiet()
+
+    def _quiet(self) -> None:
+        # Later writes and the interpreter's last flush go to /dev/null, not the pipe.
+        try:
+            fd = self.real.fileno()
+        except (AttributeError, OSError, ValueError):
+            return
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, fd)
+        os.close(devnull)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -354,6 +399,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sheet", default=None, metavar="PNG",
                    help="a sheet of crops around the objects B newly misses")
     p.add_argument("--html", default=None, metavar="FILE", help="a self-contained HTML page")
+    p.add_argument("--allow-partial", action="store_true",
+                   help="compare a run that did not finish (refused otherwise, exit 2); "
+                        "the outputs then say which side is partial")
     p.set_defaults(func=_cmd_compare)
     return parser
 
@@ -365,8 +413,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
     parser = build_parser()
     args = parser.parse_args(argv)
+    out = _PipeSafe(sys.stdout)
     try:
-        return int(args.func(args))
+        with contextlib.redirect_stdout(out):
+            code = int(args.func(args))
+        out.flush()
+        return code
     except (ValueError, TypeError, FileNotFoundError, KeyError, LookupError,
             IsADirectoryError, NotADirectoryError, PermissionError) as exc:
         if args.debug:
@@ -375,9 +427,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         text = str(message).splitlines()[0] if str(message) else type(exc).__name__
         print(f"harness {args.command}: error: {text}", file=sys.stderr)
         return 2
+    except OSError as exc:  # a read-only or full disk, a file-size limit, ...
+        if args.debug:
+            raise
+        print(f"harness {args.command}: error: {_os_error(exc)}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print(f"harness {args.command}: interrupted; finished work is kept", file=sys.stderr)
         return 130
+
+
+def _os_error(exc: OSError) -> str:
+    """One line for an error of the file system: what failed, on which file, and why."""
+    where = f" {exc.filename!r}" if exc.filename else ""
+    why = exc.strerror or str(exc) or type(exc).__name__
+    return f"cannot write or read{where}: {why}".splitlines()[0]
 
 
 if __name__ == "__main__":

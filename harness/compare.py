@@ -2,8 +2,10 @@
 
 A and B are ``RUN`` or ``RUN:METHOD`` (``runs/x:2.0`` is method ``2.0`` of run ``runs/x``):
 the same method in two runs of the same scenes, two methods of one run, or, with a bare
-``RUN`` on both sides, every method present in both runs. Each run folder holds the tidy
-per-item tables of a recognition run:
+``RUN`` on both sides, every method present in both runs. Each run folder is read and
+validated as ``harness check`` reads it (:mod:`harness.runfolder`: the manifest,
+``results.csv`` and the tidy per-item tables, checked against each other), and a partial
+run is refused unless ``allow_partial``. The per-item tables:
 
 - ``outcomes.csv``, one row per frame x object x method: ``experiment, seed, scene,
   scene_hash, frame_seed, method, object_id, range_m, yaw_deg, los_angle_deg, hit,
@@ -33,6 +35,16 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
+from harness.runfolder import (
+    FALSE_POSITIVE_COLUMNS,
+    FRAME,
+    OBJECT,
+    OUTCOME_COLUMNS,
+    RunFiles,
+    as_hits,
+    load_recognition_run,
+    require_complete,
+)
 from harness.stats import (
     RESAMPLES,
     BootstrapInterval,
@@ -45,14 +57,6 @@ from harness.stats import (
 from rangescale._validate import positive
 from reports.tables import to_markdown as table_markdown
 
-OUTCOME_COLUMNS = ("experiment", "seed", "scene", "scene_hash", "frame_seed", "method",
-                   "object_id", "range_m", "yaw_deg", "los_angle_deg", "hit", "candidate")
-FALSE_POSITIVE_COLUMNS = ("experiment", "seed", "scene", "scene_hash", "frame_seed", "method",
-                          "candidate", "x", "y", "range_m")
-FRAME = ["seed", "scene_hash"]
-OBJECT = ["seed", "scene_hash", "object_id"]
-_DTYPES = {"method": str, "scene": str, "scene_hash": str, "object_id": str,
-           "experiment": str}
 VERDICTS = ("improved", "regressed", "no significant change")
 
 
@@ -89,17 +93,6 @@ def parse_ref(text: str) -> RunRef:
     return RunRef(Path(run), method)
 
 
-def _read_table(path: Path, columns: Sequence[str]) -> pd.DataFrame:
-    if not path.is_file():
-        raise FileNotFoundError(f"no {path.name} in run folder {str(path.parent)!r} (a "
-                                "recognition run writes it)")
-    try:
-        table = pd.read_csv(path, dtype=_DTYPES, keep_default_na=False, na_values=[""])
-    except pd.errors.EmptyDataError:
-        table = pd.DataFrame({c: pd.Series(dtype=_DTYPES.get(c, float)) for c in columns})
-    return validate_table(table, columns, name=str(path))
-
-
 def validate_table(table: pd.DataFrame, columns: Sequence[str], *, name: str) -> pd.DataFrame:
     """Check that ``table`` has ``columns``; return it with ``method``, ``scene_hash`` and
     ``object_id`` as strings and ``hit`` as bool (when present)."""
@@ -108,41 +101,18 @@ def validate_table(table: pd.DataFrame, columns: Sequence[str], *, name: str) ->
     missing = [c for c in columns if c not in table.columns]
     if missing:
         raise ValueError(f"{name} lacks columns {missing}")
-    table = table.copy()
-    for c in ("method", "scene_hash", "object_id", "scene"):
-        if c in table:
-            table[c] = table[c].astype(str)
-    if "hit" in table:
-        hit = table["hit"]
-        if hit.dtype != bool:
-            text = hit.astype(str).str.lower()
-            if not text.isin(["true", "false", "1", "0"]).all():
-                raise ValueError(f"{name}: column 'hit' must be boolean, got values "
-                                 f"{sorted(set(text) - {'true', 'false', '1', '0'})[:3]}")
-            table["hit"] = text.isin(["true", "1"])
-    return table
+    return as_hits(table, name)
 
 
-@dataclass(frozen=True)
-class RunTables:
-    """The two per-item tables of one recognition run."""
-
-    path: Path
-    outcomes: pd.DataFrame
-    false_positives: pd.DataFrame
-
-    @property
-    def methods(self) -> list[str]:
-        return list(dict.fromkeys(self.outcomes["method"]))
+#: A run's tables as compare reads them (:class:`harness.runfolder.RunFiles`).
+RunTables = RunFiles
 
 
-def load_run(run_dir: str | Path) -> RunTables:
-    """Read ``outcomes.csv`` and ``false_positives.csv`` of a run folder."""
-    run = Path(run_dir)
-    if not run.is_dir():
-        raise FileNotFoundError(f"no run folder {str(run)!r}")
-    return RunTables(run, _read_table(run / "outcomes.csv", OUTCOME_COLUMNS),
-                     _read_table(run / "false_positives.csv", FALSE_POSITIVE_COLUMNS))
+def load_run(run_dir: str | Path) -> RunFiles:
+    """Read and validate a run folder: the manifest and the three tables, each checked
+    and checked against the others (:func:`harness.runfolder.load_recognition_run`, the
+    reader ``harness check`` uses too)."""
+    return load_recognition_run(run_dir)
 
 
 # --- one pair of methods -----------------------------------------------------------------
@@ -362,6 +332,7 @@ class Comparison:
     resamples: int
     seed: int
     pairs: tuple[MethodComparison, ...]
+    partial: Mapping[str, str] = field(default_factory=dict)
 
     @property
     def exit_code(self) -> int:
@@ -370,7 +341,7 @@ class Comparison:
     def to_dict(self) -> dict:
         return {"a": self.a, "b": self.b, "alpha": self.alpha, "resamples": self.resamples,
                 "seed": self.seed, "exit_code": self.exit_code,
-                "pairs": [p.to_dict() for p in self.pairs]}
+                "partial": dict(self.partial), "pairs": [p.to_dict() for p in self.pairs]}
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), indent=1, allow_nan=False)
@@ -389,8 +360,10 @@ class Comparison:
                 "FPs A -> B": f"{p.false_positives_a} -> {p.false_positives_b}",
                 f"change in FPs per frame [{conf}]": _ci(f),
                 "verdict": p.verdict})
-        lines = [f"# {self.b} against {self.a}", "",
-                 table_markdown(pd.DataFrame(rows)),
+        lines = [f"# {self.b} against {self.a}", ""]
+        lines += [f"> **{run}: {note}** (compared with --allow-partial)\n"
+                  for run, note in self.partial.items()]
+        lines += [table_markdown(pd.DataFrame(rows)),
                  f"Regressed: B misses significantly more (exact McNemar p < {self.alpha:g}) "
                  f"or its {conf} paired bootstrap interval of the change in false positives "
                  f"per frame lies above 0 ({self.resamples} resamples over frames, seed "
@@ -439,7 +412,7 @@ def _pairs(ra: RunRef, rb: RunRef, a: RunTables, b: RunTables) -> list[tuple[str
 
 
 def compare(a: str, b: str, *, alpha: float = 0.05, resamples: int = RESAMPLES,
-            seed: int = 0) -> Comparison:
+            seed: int = 0, allow_partial: bool = False) -> Comparison:
     """Compare B with A, where each is ``RUN`` or ``RUN:METHOD``.
 
     Parameters
@@ -448,7 +421,11 @@ def compare(a: str, b: str, *, alpha: float = 0.05, resamples: int = RESAMPLES,
         ``RUN:METHOD`` for one method; a bare ``RUN`` means the other side's method, or,
         when both are bare, every method present in both runs (in A's order).
     alpha, resamples, seed
-        As in :func:`compare_methods`.
+        As in :func:`compare_methods`; checked before any run is read.
+    allow_partial : bool
+        Compare a run that did not finish (interrupted, tasks or methods failed); by
+        default that is refused, since a verdict on part of the scenes is not the
+        verdict on the run. The comparison then says which side is partial and why.
 
     Returns
     -------
@@ -459,18 +436,32 @@ def compare(a: str, b: str, *, alpha: float = 0.05, resamples: int = RESAMPLES,
     Raises
     ------
     ValueError
-        A one-line message when a method is unknown, the runs share no method, or the two
-        sides are not the same scenes; ``FileNotFoundError`` for a missing run or table.
+        A one-line message when a method is unknown, the runs share no method, the two
+        sides are not the same scenes, a table is damaged or disagrees with the others,
+        or a run is partial (:class:`harness.runfolder.PartialRun`, unless
+        ``allow_partial``); ``FileNotFoundError`` for a missing run or table.
     """
+    from harness.stats import MAX_RESAMPLES
+
+    alpha = positive(alpha, "alpha")
+    if alpha >= 1:
+        raise ValueError(f"`alpha` must be in (0, 1), got {alpha!r}")
+    resamples = positive(resamples, "resamples", integer=True, maximum=MAX_RESAMPLES)
+    seed = positive(seed, "seed", integer=True, allow_zero=True)
+    if not isinstance(allow_partial, bool):
+        raise TypeError(f"`allow_partial` must be a bool, got {allow_partial!r}")
     ra, rb = parse_ref(a), parse_ref(b)
     ta = load_run(ra.run)
     tb = ta if rb.run.resolve() == ra.run.resolve() else load_run(rb.run)
+    for t in (ta, tb):
+        require_complete(t, allow_partial=allow_partial, what="harness compare")
+    partial = {str(t.path): t.status.note for t in (ta, tb) if not t.status.complete}
     pairs = tuple(
         compare_methods(ta.outcomes, ta.false_positives, tb.outcomes, tb.false_positives,
                         method_a=ma, method_b=mb, label_a=ra.label(ma), label_b=rb.label(mb),
                         alpha=alpha, resamples=resamples, seed=seed)
         for ma, mb in _pairs(ra, rb, ta, tb))
-    return Comparison(str(a), str(b), float(alpha), int(resamples), int(seed), pairs)
+    return Comparison(str(a), str(b), float(alpha), int(resamples), int(seed), pairs, partial)
 
 
 # --- a sheet of the newly missed objects --------------------------------------------------

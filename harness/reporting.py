@@ -180,11 +180,24 @@ def write_summaries(run_dir: str | Path, manifest: dict | None = None, *,
 
 def report_run(run_dir: str | Path) -> Path:
     """Write the report of a run, whatever its experiment kind, and its self-contained
-    ``report.html``; return the path of ``report.md``."""
+    ``report.html``; return the path of ``report.md``.
+
+    A recognition run's tables are validated first (:mod:`harness.runfolder`, as check
+    and compare read them). A partial run (interrupted, tasks or methods failed) is
+    reported, and every text written says so (:func:`reports._io.partial_notice`).
+    """
+    from reports._io import partial_note, partial_notice
     from reports.html import write_run_html
 
-    path = _report(Path(run_dir))
-    write_run_html(run_dir)
+    run = Path(run_dir)
+    manifest = _manifest(run)
+    if manifest.get("kind") == "recognition":
+        from harness.runfolder import load_recognition_run
+
+        load_recognition_run(run)  # a damaged table: one line, before anything is written
+    with partial_notice(partial_note(run, manifest)):
+        path = _report(run)
+        write_run_html(run_dir)
     return path
 
 

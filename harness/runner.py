@@ -53,6 +53,10 @@ COLUMNS = {"outcomes.csv": ["seed", "experiment", "scene", "scene_hash", "frame_
                             "object_pixels", "hit", "candidate", "crop_box"],
            "false_positives.csv": ["seed", "experiment", "scene", "scene_hash", "frame_seed",
                                    "clutter", "method", "candidate", "x", "y", "range_m"]}
+#: The header of a recognition run's ``results.csv`` when no frame finished.
+RESULT_HEADER = ["seed", "experiment", "scene", "scene_hash", "frame_seed", "clutter",
+                 "method", "sigma", "objects", "candidates", "true_positives",
+                 "false_negatives", "false_positives"]
 #: A run stops early when its first tasks all fail with one error (a broken install,
 #: not a bad frame): this many of them.
 FAIL_FAST = 3
@@ -582,8 +586,8 @@ def _write_tables(run_dir: Path, frames, task_path, config_hash: str, digest: st
     for name, rows in parts.items():
         if name == "results.csv" or recognition:
             table = pd.DataFrame(rows)
-            if table.empty and name in COLUMNS:
-                table = pd.DataFrame(columns=COLUMNS[name])
+            if table.empty and recognition:  # a header, so that readers see the table
+                table = pd.DataFrame(columns=COLUMNS.get(name, RESULT_HEADER))
             atomic_write_text(run_dir / name, table.to_csv(index=False), inside=run_dir)
         else:
             (run_dir / name).unlink(missing_ok=True)

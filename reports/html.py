@@ -23,7 +23,7 @@ import cv2
 import numpy as np
 import pandas as pd
 
-from reports._io import encode_png, read_manifest, write_atomic
+from reports._io import encode_png, partial_note, read_manifest, write_atomic
 
 #: The eight bytes every PNG file starts with.
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -857,6 +857,10 @@ def run_html(run_dir: str | Path, *, expand: bool = False) -> str:
     description = (manifest.get("config") or {}).get("description", "")
     nav.append(("run", "Run details"))
     head = [f"<h1>{_e(title)}</h1>"]
+    note = partial_note(run, manifest)
+    if note:
+        head.append(f'<div class="alert bad" id="partial"><div class="verdict">Partial run'
+                    f"</div><div>{_e(note)}</div></div>")
     if description:
         head.append(f'<p class="sub">{_e(description)}</p>')
     head += [f"<div>{badges}</div>", facts, _failures_html(manifest), summary,
@@ -993,6 +997,7 @@ def comparison_html(comparison: dict, *, crops: dict[str, bytes] | None = None) 
     conf = f"{100 * (1 - float(alpha)):g} %" if isinstance(alpha, int | float) else "CI"
     a, b = str(comparison.get("a", "A")), str(comparison.get("b", "B"))
     title = f"{b} against {a}"
+    partial = comparison.get("partial") or {}
     verdicts = [str(p.get("verdict", "?")) for p in pairs]
     worst = ("regressed" if "regressed" in verdicts else "improved" if "improved" in verdicts
              else "no significant change")
@@ -1007,6 +1012,9 @@ def comparison_html(comparison: dict, *, crops: dict[str, bytes] | None = None) 
                f"{_e(worst[0].upper() + worst[1:])}") + "</div>"
             + "".join(f"<div>{_e(p.get('b'))} against {_e(p.get('a'))}</div>"
                       for p in pairs if p.get("verdict") == "regressed") + "</div>"]
+    head += [f'<div class="alert bad"><div class="verdict">Partial run</div><div>{_e(run)}: '
+             f"{_e(note)} (compared with --allow-partial)</div></div>"
+             for run, note in (partial.items() if isinstance(partial, Mapping) else ())]
     rows = []
     for p in pairs:
         mc = p.get("mcnemar") or {}

@@ -136,6 +136,11 @@ def atomic_write(path: str | os.PathLike, write: Callable[[BinaryIO], object], *
             write(fh)
         os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600 whatever the umask
         os.replace(tmp, path)
+    except OSError as exc:  # a full disk, a file-size limit: name the file meant
+        Path(tmp).unlink(missing_ok=True)
+        if exc.filename is None:
+            raise OSError(exc.errno, exc.strerror or str(exc), str(path)) from None
+        raise
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise

@@ -998,9 +998,11 @@ def cli_tmp(tmp_path, monkeypatch):
     (tmp_path / "emptycache").mkdir()
     ra = tmp_path / "runA"
     ra.mkdir()
-    (ra / "manifest.json").write_text(json.dumps({"kind": "table1", "name": "a",
+    (ra / "manifest.json").write_text(json.dumps({"kind": "recognition", "name": "a",
                                                   "methods": ["x"]}))
-    (ra / "results.csv").write_text("method,frame\nx,0\n")
+    (ra / "results.csv").write_text(  # agrees with the per-item tables below
+        "seed,scene_hash,method,objects,false_negatives,false_positives\n"
+        "0,abc,x,1,0,0\n0,abd,x,1,1,0\n")
     (ra / "outcomes.csv").write_text(
         "experiment,seed,scene,scene_hash,frame_seed,method,object_id,range_m,yaw_deg,"
         "los_angle_deg,hit,candidate\n"
@@ -1009,9 +1011,10 @@ def cli_tmp(tmp_path, monkeypatch):
         "experiment,seed,scene,scene_hash,frame_seed,method,candidate,x,y,range_m\n")
     rb = tmp_path / "runB"  # runA's method on other scenes
     rb.mkdir()
-    for f in ("manifest.json", "results.csv", "false_positives.csv"):
+    for f in ("manifest.json", "false_positives.csv"):
         (rb / f).write_text((ra / f).read_text())
-    (rb / "outcomes.csv").write_text((ra / "outcomes.csv").read_text().replace("abc", "zzz"))
+    for f in ("results.csv", "outcomes.csv"):
+        (rb / f).write_text((ra / f).read_text().replace("abc", "zzz"))
     return tmp_path
 
 

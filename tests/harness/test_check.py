@@ -49,7 +49,30 @@ def _write_run(path: Path, results: pd.DataFrame, *, experiment="toy", seed=0,
                 "failures": [{"scene": s, "scene_hash": "f" * 16, "error": "ValueError: x"}
                              for s in failures]}
     (path / "manifest.json").write_text(json.dumps(manifest))
+    if results.empty:  # every task failed: the header a run writes, no rows
+        results = pd.DataFrame(columns=["seed", "scene_hash", "method", "objects",
+                                        "false_negatives", "false_positives"])
+    results = results.assign(seed=seed) if "seed" not in results else results
     results.to_csv(path / "results.csv", index=False)
+    # the per-item tables that agree with it (a run is read and checked as a whole)
+    outcomes, fps = [], []
+    for r in results.to_dict("records"):
+        base = {"experiment": experiment, "seed": r["seed"], "scene": r["scene"],
+                "scene_hash": r["scene_hash"], "frame_seed": r["frame_seed"],
+                "method": r["method"]}
+        for j in range(int(r["objects"])):
+            outcomes.append({**base, "object_id": j + 2, "range_m": r["range_m"],
+                             "yaw_deg": 0.0, "los_angle_deg": 90.0,
+                             "hit": j >= int(r["false_negatives"]), "candidate": 0})
+        fps += [{**base, "candidate": c, "x": 1.0, "y": 1.0, "range_m": 9.0}
+                for c in range(int(r["false_positives"]))]
+    pd.DataFrame(outcomes, columns=["experiment", "seed", "scene", "scene_hash", "frame_seed",
+                                    "method", "object_id", "range_m", "yaw_deg",
+                                    "los_angle_deg", "hit", "candidate"]).to_csv(
+        path / "outcomes.csv", index=False)
+    pd.DataFrame(fps, columns=["experiment", "seed", "scene", "scene_hash", "frame_seed",
+                               "method", "candidate", "x", "y", "range_m"]).to_csv(
+        path / "false_positives.csv", index=False)
     return path
 
 
@@ -84,8 +107,10 @@ def test_a_run_passes_its_own_baseline(base):
 def test_changes_within_tolerance_pass_in_both_directions(base, tmp_path, delta):
     _, path = base
     r = _results()
-    # 4 FPs in the baseline; the tolerance is 2
-    r.loc[(r.method == "variable") & (r.scene == "toy/00"), "false_positives"] += delta
+    # 4 FPs in the baseline (one per frame; a count stays >= 0); the tolerance is 2
+    for scene in ("toy/00", "toy/01")[:abs(delta)]:
+        r.loc[(r.method == "variable") & (r.scene == scene), "false_positives"] += (
+            1 if delta > 0 else -1)
     assert check_run(_write_run(tmp_path / "run", r), path).ok
 
 

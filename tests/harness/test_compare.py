@@ -52,9 +52,23 @@ def _fps(counts: dict[str, np.ndarray], *, seed: int = 0) -> pd.DataFrame:
 
 
 def _run(path: Path, outcomes: pd.DataFrame, fps: pd.DataFrame) -> Path:
+    """A run folder of these tables, with the manifest and the results.csv that agree
+    with them (a run is read and checked as a whole)."""
     path.mkdir(parents=True, exist_ok=True)
     outcomes.to_csv(path / "outcomes.csv", index=False)
     fps.to_csv(path / "false_positives.csv", index=False)
+    key = ["seed", "scene_hash", "method"]
+    results = outcomes.groupby(key, sort=False).agg(
+        scene=("scene", "first"), objects=("hit", "size"),
+        false_negatives=("hit", lambda h: int((~h.astype(bool)).sum()))).reset_index()
+    counts = fps.groupby(key).size()
+    results["false_positives"] = [int(counts.get(tuple(k), 0))
+                                  for k in results[key].itertuples(index=False)]
+    results.to_csv(path / "results.csv", index=False)
+    (path / "manifest.json").write_text(json.dumps({
+        "experiment": "toy", "kind": "recognition",
+        "tasks": {"expected": sorted(set(results["scene_hash"])),
+                  "finished": sorted(set(results["scene_hash"]))}}))
     return path
 
 
@@ -217,7 +231,8 @@ def test_unknown_methods_and_missing_tables(runs, tmp_path):
     with pytest.raises(FileNotFoundError, match="no run folder"):
         compare(str(tmp_path / "nowhere"), str(a))
     (tmp_path / "half").mkdir()
-    (tmp_path / "half" / "outcomes.csv").write_text((a / "outcomes.csv").read_text())
+    for name in ("manifest.json", "results.csv", "outcomes.csv"):
+        (tmp_path / "half" / name).write_text((a / name).read_text())
     with pytest.raises(FileNotFoundError, match=r"false_positives\.csv"):
         load_run(tmp_path / "half")
 
