@@ -11,7 +11,13 @@ import pandas as pd
 
 from reports._io import write_atomic
 from reports.figures import _figure, _png, fit_xticklabels, image_grid, method_styles
-from reports.tables import band_labels, method_order, scale_coverage_section, to_markdown
+from reports.tables import (
+    band_labels,
+    csv_safe,
+    method_order,
+    scale_coverage_section,
+    to_markdown,
+)
 
 
 def _f(r, p):
@@ -168,7 +174,7 @@ def write_edges_report(run_dir: str | Path, *, panel: dict | None = None,
     sweep = json.loads(sweep_path.read_text()) if sweep_path.exists() else {}
     summary, band_table = summarise_edges(results, bands, sweep)
     write_atomic(run / "edges.md", to_markdown(summary))
-    write_atomic(run / "edges.csv", summary.to_csv(index=False))
+    write_atomic(run / "edges.csv", csv_safe(summary).to_csv(index=False))
     write_atomic(run / "bands.md", to_markdown(band_table))
     stats_path = run / "edge_bands_stats.csv"
     stats = pd.read_csv(stats_path, dtype={"method": str, "band": str}) if (

@@ -226,8 +226,11 @@ def _parse_md_table(lines: list[str]) -> tuple[list[str], list[list[str]]]:
     def split(line: str) -> list[str]:
         s = line.strip()
         s = s[1:] if s.startswith("|") else s
-        s = s[:-1] if s.endswith("|") else s
-        return [c.strip() for c in s.split("|")]
+        s = s[:-1] if s.endswith("|") and not s.endswith("\\|") else s
+        # Cells as reports.tables.to_markdown escaped them: `\|` and entities undone
+        # here, so that the page escapes each character once.
+        return [html.unescape(c.strip().replace("\\|", "|"))
+                for c in re.split(r"(?<!\\)\|", s)]
 
     header = split(lines[0])
     body = [split(x) for x in lines[2:]]

@@ -12,6 +12,7 @@ from reports.figures import detection_panels, fn_fp_bars
 from reports.tables import (
     angle_table,
     band_table,
+    csv_safe,
     recognition_table,
     scale_coverage_section,
     sigma_labels_note,
@@ -47,7 +48,7 @@ def write_report(run_dir: str | Path, *, panels: list[dict] | None = None) -> Pa
     seed_text = (f"seed {seeds[0]}" if len(seeds) == 1
                  else f"seeds {', '.join(map(str, seeds))}")
     write_atomic(run / "table1.md", to_markdown(table))
-    write_atomic(run / "table1.csv", table.to_csv(index=False))
+    write_atomic(run / "table1.csv", csv_safe(table).to_csv(index=False))
     latex_cols = [c for c in ("method", "false_negatives", "miss_rate_95", "false_positives",
                               "fp_per_frame_95", "p_mcnemar_vs_variable") if c in table]
     write_atomic(run / "table1.tex", to_latex(

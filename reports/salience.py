@@ -11,7 +11,7 @@ import pandas as pd
 
 from reports._io import write_atomic
 from reports.figures import image_grid
-from reports.tables import band_labels, to_markdown
+from reports.tables import band_labels, csv_safe, to_markdown
 
 
 def average_precision(score, positive) -> float:
@@ -60,7 +60,7 @@ def write_salience_report(run_dir: str | Path, pairs: dict, *, panel: dict | Non
     bands = manifest["evaluation"]["range_bands"]
     table = salience_table(results, pairs, bands)
     write_atomic(run / "salience.md", to_markdown(table))
-    write_atomic(run / "salience.csv", table.to_csv(index=False))
+    write_atomic(run / "salience.csv", csv_safe(table).to_csv(index=False))
     lines = [f"# {manifest['experiment']}: edge salience with range (seed {manifest['seed']})",
              "", f"{len(results)} chains of at least "
              f"{manifest['evaluation']['min_chain']} pixels on "

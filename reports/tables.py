@@ -121,21 +121,65 @@ def _fmt(v) -> str:
     return str(v)
 
 
+def markdown_cell(text: object) -> str:
+    """A table cell's text made safe for a Markdown pipe table: one line, ``|`` escaped,
+    and ``&``, ``<``, ``>`` as entities (Markdown passes raw HTML through)."""
+    out = " ".join(str(text).split())
+    for raw, safe in (("&", "&amp;"), ("<", "&lt;"), (">", "&gt;"), ("|", "\\|")):
+        out = out.replace(raw, safe)
+    return out
+
+
+_LATEX = {"\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#",
+          "_": r"\_", "{": r"\{", "}": r"\}", "~": r"\textasciitilde{}",
+          "^": r"\textasciicircum{}"}
+
+
+def latex_cell(text: object) -> str:
+    """A table cell's text for LaTeX: one line, every special character escaped."""
+    return "".join(_LATEX.get(c, c) for c in " ".join(str(text).split()))
+
+
+def csv_safe(table: pd.DataFrame) -> pd.DataFrame:
+    """``table`` with every text cell that a spreadsheet would run as a formula (starting
+    with ``=``, ``+``, ``-``, ``@``, a tab or a carriage return) prefixed with ``'``
+    (OWASP's advice against CSV injection); numbers are left as they are."""
+    def safe(v: object) -> object:
+        if isinstance(v, str) and v[:1] in ("=", "+", "-", "@", "\t", "\r"):
+            try:
+                float(v)
+                return v
+            except ValueError:
+                return "'" + v
+        return v
+
+    out = table.copy()
+    for c in out.columns:
+        if pd.api.types.is_object_dtype(out[c]) or pd.api.types.is_string_dtype(out[c]):
+            out[c] = out[c].map(safe)
+    return out.rename(columns={c: safe(c) for c in out.columns})
+
+
 def to_markdown(table: pd.DataFrame) -> str:
+    """A Markdown pipe table; cells are escaped (:func:`markdown_cell`), so a name that
+    holds ``|``, a newline or markup cannot break it."""
     cols = list(table.columns)
-    lines = ["| " + " | ".join(cols) + " |", "|" + "|".join("---" for _ in cols) + "|"]
+    lines = ["| " + " | ".join(markdown_cell(c) for c in cols) + " |",
+             "|" + "|".join("---" for _ in cols) + "|"]
     for _, row in table.iterrows():
-        lines.append("| " + " | ".join(_fmt(row[c]) for c in cols) + " |")
+        lines.append("| " + " | ".join(markdown_cell(_fmt(row[c])) for c in cols) + " |")
     return "\n".join(lines) + "\n"
 
 
 def to_latex(table: pd.DataFrame, caption: str = "") -> str:
+    """A LaTeX ``table``; cells and headers are escaped (:func:`latex_cell`), the caption
+    is LaTeX as given."""
     cols = list(table.columns)
-    esc = [c.replace("_", r"\_") for c in cols]
+    esc = [latex_cell(c) for c in cols]
     lines = [r"\begin{table}[t]", r"\centering", r"\begin{tabular}{l" + "r" * (len(cols) - 1)
              + "}", r"\hline", " & ".join(esc) + r" \\", r"\hline"]
     for _, row in table.iterrows():
-        lines.append(" & ".join(_fmt(row[c]).replace("_", r"\_") for c in cols) + r" \\")
+        lines.append(" & ".join(latex_cell(_fmt(row[c])) for c in cols) + r" \\")
     lines += [r"\hline", r"\end{tabular}"]
     if caption:
         lines.append(rf"\caption{{{caption}}}")
