@@ -92,6 +92,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 def _cmd_tune(args: argparse.Namespace) -> int:
     from harness.tune import TuneFailed, tune
+    from scenes.store import check_root
+
+    check_root(args.cache)
 
     out = args.out
     if out is None:

@@ -933,6 +933,17 @@ def _cli_cases():
         ("compare-resamples-huge", ["compare", "{tmp}/runA", "{tmp}/runA", "--resamples",
                                     "1000000000"], 2, "resamples", ()),
         ("report-manifest-not-utf8", ["report", "{tmp}/badutf"], 2, "manifest.json", ()),
+        ("run-time-limit-zero", ["run", "table1-ci", "--time-limit", "0", "--out", "{tmp}/t0"],
+         2, "time-limit", ()),
+        ("run-time-limit-nan", ["run", "table1-ci", "--time-limit", "nan", "--out",
+                                "{tmp}/tn"], 2, "time-limit", ()),
+        ("run-time-limit-huge", ["run", "table1-ci", "--time-limit", "1e9", "--out",
+                                 "{tmp}/th"], 2, "time-limit", ()),
+        ("tune-cache-file", ["tune", "table1-ci", "--grid", "{tmp}/afile", "--seeds", "1000",
+                             "--cache", "{tmp}/afile"], 2, "is a file", ()),
+        ("compare-allow-partial-still-validates", ["compare", "{tmp}/runA:nomethod",
+                                                   "{tmp}/runA", "--allow-partial"], 2,
+         "nomethod", ()),
         ("report-manifest-bom", ["report", "{tmp}/bomman"], 2, "results.csv", ()),
     ]
     usage = ()  # argparse's own errors: one line too (harness.cli._Parser)
