@@ -228,7 +228,7 @@ def _frame_loader(run_dir: str):
     cache = frame_cache(root)
 
     def load(scene_hash: str, seed: int):
-        from harness.runner import read_task_file
+        from harness.runfolder import read_task_file
 
         data = read_task_file(run / "tasks" / f"{scene_hash}.json")
         frame = cache.load(SceneSpec.from_dict(data["spec"]))

@@ -308,12 +308,11 @@ def run_method(m: Method, cfg: PipelineConfig, image: np.ndarray, range_m: np.nd
     # in its own name and cannot change what the methods after it see.
     image, range_m = _readonly_copy(image, image.dtype), _readonly_copy(range_m, np.float32)
     try:
+        fn, params = method_call(m, cfg)
+        name = f"detector {m.detector or fn.__name__!r}"
         if m.detector:  # a user's code: in the plug-in process, with a time limit
-            name = f"detector {m.detector!r}"
-            out = sandbox.call(m.detector, "detector", image, range_m, fx=fx, **dict(m.params))
+            out = sandbox.call(fn, image, range_m, fx=fx, **params)
         else:
-            fn, params = method_call(m, cfg)
-            name = f"detector {fn.__name__!r}"
             out = fn(image, range_m, fx=fx, **params)
         return check_output(out, image.shape, need_gradients=need_gradients, name=name)
     except sandbox.PluginError as exc:

@@ -112,6 +112,6 @@ def _external(kind: str, ref: str, *args, **kwargs):
     from harness import sandbox
 
     try:
-        return sandbox.call(ref, kind, *args, **kwargs)
+        return sandbox.call(resolve(ref, kind), *args, **kwargs)
     except sandbox.PluginError as exc:
         raise ValueError(f"{kind} {ref!r} failed: {exc}") from None

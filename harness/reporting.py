@@ -38,7 +38,7 @@ def _manifest(run: Path) -> dict:
 
 def _tasks(run: Path, manifest: dict) -> dict[str, dict]:
     """Task files of the finished frames that saved figure data, by scene hash."""
-    from harness.runner import read_task_file
+    from harness.runfolder import read_task_file
 
     out = {}
     for key in manifest.get("tasks", {}).get("finished", []):

@@ -13,6 +13,7 @@ and what is wrong, whichever command reads it.
 
 from __future__ import annotations
 
+import json
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,6 +21,7 @@ from pathlib import Path
 import pandas as pd
 
 from reports._io import partial_note, read_manifest, run_status
+from scenes.store import unseal
 
 OUTCOME_COLUMNS = ("experiment", "seed", "scene", "scene_hash", "frame_seed", "method",
                    "object_id", "range_m", "yaw_deg", "los_angle_deg", "hit", "candidate")
@@ -66,6 +68,19 @@ class RunFiles:
     @property
     def methods(self) -> list[str]:
         return list(dict.fromkeys(self.outcomes["method"]))
+
+
+def read_task_file(path: str | Path) -> dict:
+    """A task file's content after its checksum (``ValueError`` in one line when it is
+    unreadable, unsealed, or edited or damaged since it was written)."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_bytes())
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot be read ({exc.strerror})") from None
+    except ValueError as exc:
+        raise ValueError(f"{path}: not valid JSON ({exc})".splitlines()[0]) from None
+    return unseal(data, source=str(path))
 
 
 def status_of(run_dir: str | Path, manifest: Mapping) -> RunStatus:

@@ -36,11 +36,12 @@ from filelock import FileLock, Timeout
 from harness.config import Experiment, load_experiment
 from harness.executor import run_tasks
 from harness.pipeline import check_methods, plugin_sources
+from harness.runfolder import read_task_file
 from harness.sandbox import DEFAULT_TIME_LIMIT, check_time_limit
 from harness.tasks import TASKS, TaskJob, panel_frames
 from scenes.fingerprint import code_fingerprint
 from scenes.spec import SceneSpec
-from scenes.store import atomic_write_bytes, atomic_write_text, check_root, sealed_json, unseal
+from scenes.store import atomic_write_bytes, atomic_write_text, check_root, sealed_json
 
 #: Version of the task-file layout; files of another version are computed again.
 TASK_SCHEMA = 3
@@ -131,19 +132,6 @@ def task_problem(data: object, frame: _Frame, config_hash: str, digest: str, *,
     if any(r.get("scene_hash") != frame.key for r in data["rows"]):
         return "rows of another frame"
     return None
-
-
-def read_task_file(path: str | Path) -> dict:
-    """A task file's content after its checksum (``ValueError`` in one line when it is
-    unreadable, unsealed, or edited or damaged since it was written)."""
-    path = Path(path)
-    try:
-        data = json.loads(path.read_bytes())
-    except OSError as exc:
-        raise ValueError(f"{path}: cannot be read ({exc.strerror})") from None
-    except ValueError as exc:
-        raise ValueError(f"{path}: not valid JSON ({exc})".splitlines()[0]) from None
-    return unseal(data, source=str(path))
 
 
 def task_file_problem(path: str | Path) -> str | None:

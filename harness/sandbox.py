@@ -5,14 +5,18 @@ or kill its process (``os._exit``, a segfault in native code). Run in the worker
 these would cost the frame's other methods (and, for a dead worker, every task in flight).
 So every plug-in call (detectors, and stereo matchers and hole fillers named by
 ``module:callable``) goes to one helper process per worker, started on first use and kept
-for the next calls: the helper resolves the reference itself, gets read-only arrays, and
-sends the result back. When the call raises, the error comes back as a
+for the next calls: the helper imports the plug-in's module itself, gets read-only
+arrays, and sends the result back. When the call raises, the error comes back as a
 :class:`PluginError`; when the helper dies or the call passes its time limit, the helper
 is killed and replaced, and the call fails with a :class:`PluginError` that says which.
 Either way only that call is lost.
 
 The time limit is per call, :data:`DEFAULT_TIME_LIMIT` unless :func:`time_limit` sets
 another for a block of work (``harness run --time-limit``).
+
+A daemonic process may not start children (a Dask worker is one): there the call runs in
+the process itself, on the same read-only arrays, without a time limit; Dask reschedules
+a task whose worker dies.
 """
 
 from __future__ import annotations
@@ -20,9 +24,10 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import multiprocessing
+import pickle
 import signal
 import sys
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import numpy as np
@@ -67,22 +72,20 @@ def _readonly(value: Any) -> Any:
 
 
 def _serve(conn) -> None:
-    """The helper's loop: resolve, call, answer; until the pipe closes."""
+    """The helper's loop: load the call, make it, answer; until the pipe closes."""
     try:  # die with the worker, even when it is killed and cannot clean up
         ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
     except (OSError, AttributeError):
         pass
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    from harness.plugins import resolve
-
     while True:
         try:
-            path, ref, kind, args, kwargs = conn.recv()
+            path, blob = conn.recv()
         except (EOFError, OSError):
             return
-        sys.path[:] = path  # the worker's, as it is now
+        sys.path[:] = path  # the worker's, as it is now, before the plug-in is imported
         try:
-            fn = resolve(ref, kind)
+            fn, args, kwargs = pickle.loads(blob)
             value = fn(*(_readonly(a) for a in args), **kwargs)
             conn.send(("ok", value))
         except Exception as exc:  # sent back to the worker, one line
@@ -101,6 +104,14 @@ def _describe(exitcode: int | None) -> str:
         except ValueError:
             return f"killed by signal {-exitcode}"
     return f"exit code {exitcode}"
+
+
+def _here(fn: Callable, args: tuple, kwargs: dict) -> Any:
+    """The call in this process (where no helper can be started), errors as in one."""
+    try:
+        return fn(*(_readonly(a) for a in args), **kwargs)
+    except Exception as exc:
+        raise PluginError(f"{type(exc).__name__}: {exc}".splitlines()[0]) from exc
 
 
 class _Helper:
@@ -132,16 +143,23 @@ class _Helper:
         proc.join(5)
         return proc.exitcode
 
-    def call(self, ref: str, kind: str, args: tuple, kwargs: dict, limit: float) -> Any:
+    def call(self, fn: Callable, args: tuple, kwargs: dict, limit: float) -> Any:
+        if multiprocessing.current_process().daemon:
+            return _here(fn, args, kwargs)
+        try:  # a function travels by its module and name: the helper imports it
+            blob = pickle.dumps((fn, args, kwargs))
+        except Exception as exc:
+            raise PluginError(f"cannot be sent to its process ({type(exc).__name__}: "
+                              f"{exc}); a plug-in must be a module-level function"
+                              .splitlines()[0]) from None
         if self.proc is None or not self.proc.is_alive():
             self.stop()
             self._start()
         try:
-            self.conn.send((list(sys.path), ref, kind, args, kwargs))
-        except (OSError, ValueError) as exc:  # the helper is gone, or the call unpicklable
+            self.conn.send((list(sys.path), blob))
+        except OSError as exc:  # the helper is gone
             code = self.stop()
-            raise PluginError(f"could not be called ({type(exc).__name__}: {exc}; "
-                              f"{_describe(code)})".splitlines()[0]) from None
+            raise PluginError(f"could not be called ({exc}; {_describe(code)})") from None
         if not self.conn.poll(limit):
             self.stop()
             raise PluginError(f"passed its time limit of {limit:g} s (stopped; see "
@@ -159,10 +177,11 @@ class _Helper:
 _helper = _Helper()
 
 
-def call(ref: str, kind: str, *args: Any, **kwargs: Any) -> Any:
-    """``resolve(ref, kind)(*args, **kwargs)`` in the helper process, arrays read-only;
+def call(fn: Callable, *args: Any, **kwargs: Any) -> Any:
+    """``fn(*args, **kwargs)`` in the helper process, arrays read-only; ``fn`` is a
+    module-level function (it travels by name, and the helper imports its module);
     :class:`PluginError` when it raises, dies or passes the time limit."""
-    return _helper.call(ref, kind, args, kwargs, _limit)
+    return _helper.call(fn, args, kwargs, _limit)
 
 
 def shutdown() -> None:

@@ -123,9 +123,10 @@ def _fmt(v) -> str:
 
 def markdown_cell(text: object) -> str:
     """A table cell's text made safe for a Markdown pipe table: one line, ``|`` escaped,
-    and ``&``, ``<``, ``>`` as entities (Markdown passes raw HTML through)."""
+    and ``&`` and ``<`` as entities (Markdown passes raw HTML through; no tag or entity
+    starts without them)."""
     out = " ".join(str(text).split())
-    for raw, safe in (("&", "&amp;"), ("<", "&lt;"), (">", "&gt;"), ("|", "\\|")):
+    for raw, safe in (("&", "&amp;"), ("<", "&lt;"), ("|", "\\|")):
         out = out.replace(raw, safe)
     return out
 

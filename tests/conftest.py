@@ -52,6 +52,7 @@ _HOSTILE = [
     ("tests/harness/test_safe_writes.py::test_compare_follows", None, "answer"),
     ("tests/harness/test_safe_writes.py::", None, "error"),
     ("tests/harness/test_isolation.py::test_a_failing", None, "error"),
+    ("tests/harness/test_isolation.py::test_a_daemonic", None, "answer"),
     ("tests/harness/test_isolation.py::", None, "kept"),
     ("tests/harness/test_run_tables.py::test_a_manifest_with", None, "answer"),
     ("tests/harness/test_run_tables.py::test_every_report", None, "answer"),

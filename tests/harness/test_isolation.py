@@ -115,3 +115,32 @@ def test_the_other_methods_rows_are_those_of_a_run_without_the_plugins(runs):
     key = ["scene_hash", "method", "object_id"]
     pd.testing.assert_frame_equal(oa[[*key, "hit"]].sort_values(key).reset_index(drop=True),
                                   ob[[*key, "hit"]].sort_values(key).reset_index(drop=True))
+
+
+def _call_from_a_daemon(queue) -> None:
+    import numpy as np
+
+    from harness import sandbox
+
+    image = np.zeros((8, 8), np.float32)
+    try:
+        from rangescale.detectors import constant_scale
+
+        res = sandbox.call(constant_scale, image, np.ones((8, 8), np.float32), fx=100.0,
+                           sigma=1.0)
+        queue.put(("ok", res.edges.shape))
+    except Exception as exc:  # reported to the test
+        queue.put(("error", f"{type(exc).__name__}: {exc}"))
+
+
+def test_a_daemonic_worker_runs_plugins_in_itself():
+    """A Dask worker is daemonic and may not start a helper: the call runs in it."""
+    import multiprocessing
+
+    ctx = multiprocessing.get_context("spawn")
+    queue = ctx.Queue()
+    proc = ctx.Process(target=_call_from_a_daemon, args=(queue,), daemon=True)
+    proc.start()
+    got = queue.get(timeout=120)
+    proc.join(30)
+    assert got == ("ok", (8, 8))

@@ -2,6 +2,7 @@
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -124,13 +125,25 @@ def test_check_passes_on_its_baseline_and_fails_when_degraded(tiny, tmp_path):
                                                    "false_positives": 1})))
     ok, lines = check(out, base)
     assert ok, lines
+    # Degrade the run consistently: its tables are read and checked against each other.
     degraded = tmp_path / "degraded"
-    degraded.mkdir()
-    (degraded / "manifest.json").write_text((out / "manifest.json").read_text())
+    shutil.copytree(out, degraded)
     results = pd.read_csv(out / "results.csv", dtype={"method": str})
-    results.loc[results["method"] == "variable", "false_positives"] += 1
-    results.loc[results.index[0], "false_negatives"] += 1
+    fps = pd.read_csv(out / "false_positives.csv", dtype={"method": str})
+    outcomes = pd.read_csv(out / "outcomes.csv", dtype={"method": str})
+    var = results["method"] == "variable"
+    results.loc[var, "false_positives"] += 1
+    extra = results.loc[var, [c for c in fps.columns if c in results.columns
+                              and c != "range_m"]].assign(candidate=999, x=0.0, y=0.0,
+                                                          range_m=10.0)
+    i = results.index[results["false_negatives"] < results["objects"]][0]
+    results.loc[i, "false_negatives"] += 1
+    key = ["seed", "scene_hash", "method"]
+    hit = outcomes.index[(outcomes[key] == results.loc[i, key]).all(axis=1) & outcomes["hit"]]
+    outcomes.loc[hit[0], "hit"] = False
     results.to_csv(degraded / "results.csv", index=False)
+    pd.concat([fps, extra]).to_csv(degraded / "false_positives.csv", index=False)
+    outcomes.to_csv(degraded / "outcomes.csv", index=False)
     ok, lines = check(degraded, base)
     assert not ok
     text = "\n".join(lines)

@@ -30,7 +30,7 @@ def test_names_cannot_break_a_markdown_table_or_carry_markup():
     lines = text.strip().splitlines()
     assert len(lines) == 2 + len(HOSTILE)  # no row split by a newline
     assert all(line.count("|") - line.count("\\|") == 3 for line in lines)
-    assert "<script>" not in text and "&lt;script&gt;" in text
+    assert "<script" not in text and "&lt;script>" in text
     (header, rows), = md_tables(text)  # the HTML page reads the names back intact
     assert header == ["method", "misses"]
     assert [r[0] for r in rows] == [" ".join(h.split()) for h in HOSTILE]
