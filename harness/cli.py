@@ -1,12 +1,17 @@
 """The ``harness`` command line.
 
-Every subcommand returns an exit code; bad input (``ValueError``/``TypeError``) and
-missing files become one line on stderr and exit 2, never a traceback.
+Every subcommand returns an exit code; bad input (``ValueError``/``TypeError``), missing
+files and the file system's refusals (read-only, full, a file-size limit) become one line
+on stderr and exit 2, never a traceback. A closed standard output (``| head``) does not
+change the exit code.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
+import os
 import sys
 from collections.abc import Sequence
 
@@ -18,7 +23,6 @@ def _cmd_doctor(args: argparse.Namespace) -> int:
 
 
 def _cmd_render(args: argparse.Namespace) -> int:
-    import shutil
     from pathlib import Path
 
     import cv2
@@ -29,9 +33,10 @@ def _cmd_render(args: argparse.Namespace) -> int:
     from scenes import frame_cache
     from scenes.families import family_specs
     from scenes.frame import load_frame
+    from scenes.store import atomic_write_bytes, check_root
 
     specs = family_specs(args.family, args.count, args.seed)
-    cache = frame_cache(args.cache)
+    cache = frame_cache(check_root(args.cache))
     if args.out is not None and not args.out.strip():
         raise ValueError("`--out` must name a folder, got an empty string")
     out = Path(args.out or f"runs/render-{args.family}-s{args.seed}")
@@ -51,15 +56,14 @@ def _cmd_render(args: argparse.Namespace) -> int:
     rows = []
     for i in sorted(paths):
         name = (specs[i].name or f"{args.family}/{i:02d}").replace("/", "-")
-        for suffix in (".npz", ".json"):
-            shutil.copyfile(paths[i] + suffix, out / f"{name}{suffix}")
+        for suffix in (".npz", ".json"):  # copies go through the same safe writes
+            atomic_write_bytes(out / f"{name}{suffix}", Path(paths[i] + suffix).read_bytes(),
+                               inside=out)
         frame = load_frame(paths[i])
         rows.append({"left": frame.left, "depth": frame.depth, "edges": frame.edges,
                      "label": specs[i].name or name})
-    from scenes.store import atomic_write_bytes
-
     _, png = cv2.imencode(".png", contact_sheet(rows))
-    atomic_write_bytes(out / "contact_sheet.png", png.tobytes())
+    atomic_write_bytes(out / "contact_sheet.png", png.tobytes(), inside=out)
     print(f"{len(paths)} frames in {out} (contact sheet: {out / 'contact_sheet.png'})")
     return 1 if failed else 0
 
@@ -72,10 +76,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
     try:
         run_dir = run_experiment(args.experiment, seed=args.seed, seeds=seeds, out=args.out,
                                  workers=args.workers, dask=args.dask, cache_root=args.cache,
-                                 quiet=args.quiet, force=args.force)
+                                 quiet=args.quiet, force=args.force,
+                                 time_limit=args.time_limit)
     except (RunFailed, RunInterrupted) as exc:
         print(f"harness run: {exc}", file=sys.stderr)
         return exit_code(exc)
+    except OSError as exc:  # the disk filled or refused mid-run: what finished is kept
+        print(f"harness run: error: {_os_error(exc)}; finished tasks are kept: free the "
+              "space (or fix the folder) and run the same command again to resume",
+              file=sys.stderr)
+        return 2
     print(f"results: {run_dir / 'results.csv'}")
     return 0
 
@@ -130,6 +140,9 @@ def _cmd_score_disparity(args: argparse.Namespace) -> int:
 
 def _cmd_tune(args: argparse.Namespace) -> int:
     from harness.tune import TuneFailed, tune
+    from scenes.store import check_root
+
+    check_root(args.cache)
 
     out = args.out
     if out is None:
@@ -163,8 +176,10 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 def _cmd_cache(args: argparse.Namespace) -> int:
     from scenes import frame_cache
+    from scenes.store import check_root
 
-    cache = frame_cache(args.cache)
+    writes = args.action == "clear" or args.remove
+    cache = frame_cache(check_root(args.cache, write=writes))
     if args.action == "info":
         for k, v in cache.info().items():
             print(f"{k:<20}{v}")
@@ -173,13 +188,55 @@ def _cmd_cache(args: argparse.Namespace) -> int:
         print(f"removed {cache.clear()} entries from {cache.root}")
         return 0
     statuses = cache.verify(remove=args.remove)
+    for run in args.run or ():
+        statuses += _verify_run(run, remove=args.remove)
     bad = [s for s in statuses if not s.ok]
     for s in statuses:
         if not s.ok or s.reason:
-            print(f"{s.key}  {'bad' if not s.ok else 'ok'}  {s.reason}")
+            print(f"{s.kind:<6}{s.key}  {'bad' if not s.ok else 'ok'}  {s.reason}")
+    kinds = [sum(s.kind == k for s in statuses) for k in ("frame", "array")]
+    tasks = len(statuses) - sum(kinds)
     action = " (removed)" if args.remove and bad else ""
-    print(f"{len(statuses)} frames, {len(bad)} unsound{action}")
-    return 1 if bad and not args.remove else 0
+    print(f"{kinds[0]} frames, {kinds[1]} arrays, " + (f"{tasks} task files, " if args.run
+                                                       else "") + f"{len(bad)} unsound{action}")
+    # Exit 1 whenever damage was found, removed or not: a CI cache step should see it.
+    return 1 if bad else 0
+
+
+def _verify_run(folder: str, *, remove: bool) -> list:
+    """The task files of a run folder (``tasks/``) or the frame records of a tuning
+    folder (``frames/``), each proved against its checksum and its name."""
+    import json
+    from pathlib import Path
+
+    from harness.runner import task_file_problem
+    from scenes.cache import EntryStatus
+    from scenes.store import unseal
+
+    root = Path(folder)
+    if not root.is_dir():
+        raise ValueError(f"`--run` {folder!r} is not a folder")
+
+    def tune_problem(path: Path) -> str | None:
+        try:
+            data = unseal(json.loads(path.read_bytes()), source=str(path))
+        except (OSError, ValueError) as exc:
+            return str(exc).splitlines()[0]
+        return None if data.get("scene") == path.stem else "holds another frame's record"
+
+    out = []
+    for sub, kind, problem_of in (("tasks", "task", task_file_problem),
+                                  ("frames", "tune", tune_problem)):
+        for path in sorted((root / sub).glob("*.json")):
+            problem = problem_of(path)
+            out.append(EntryStatus(f"{root.name}/{sub}/{path.stem}", problem is None,
+                                   problem or "", kind=kind))
+            if problem and remove:
+                path.unlink(missing_ok=True)
+    if not out:
+        raise ValueError(f"`--run` {folder!r} holds no task files (tasks/) or tuning "
+                         "records (frames/)")
+    return out
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
@@ -196,7 +253,8 @@ def _cmd_check(args: argparse.Namespace) -> int:
         baseline = make_baseline(args.run_dir, tol)
         from scenes.store import atomic_write_text
 
-        atomic_write_text(args.baseline, json.dumps(baseline, indent=1, sort_keys=True) + "\n")
+        atomic_write_text(args.baseline, json.dumps(baseline, indent=1, sort_keys=True) + "\n",
+                          follow_symlinks=True)
         print(f"baseline written: {args.baseline}")
         return 0
     from harness.check import check_exit_code
@@ -218,7 +276,9 @@ def _frame_loader(run_dir: str):
     cache = frame_cache(root)
 
     def load(scene_hash: str, seed: int):
-        data = json.loads((run / "tasks" / f"{scene_hash}.json").read_text())
+        from harness.runfolder import read_task_file
+
+        data = read_task_file(run / "tasks" / f"{scene_hash}.json")
         frame = cache.load(SceneSpec.from_dict(data["spec"]))
         if frame is None:
             raise FileNotFoundError(f"frame {data['scene']} is not in the cache at {cache.root}")
@@ -236,22 +296,24 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     from scenes.store import atomic_write_bytes, atomic_write_text
 
     result = compare(args.a, args.b, alpha=args.alpha, resamples=args.resamples,
-                     seed=args.seed)
+                     seed=args.seed, allow_partial=args.allow_partial)
     print(result.to_markdown())
     if args.json:
-        atomic_write_text(args.json, result.to_json() + "\n")
+        atomic_write_text(args.json, result.to_json() + "\n", follow_symlinks=True)
     if args.sheet:
         missed = [row for pair in result.pairs for row in pair.newly_missed]
         if missed:
             sheet = missed_sheet(missed, _frame_loader(args.b))
-            atomic_write_bytes(args.sheet, cv2.imencode(".png", sheet)[1].tobytes())
+            atomic_write_bytes(args.sheet, cv2.imencode(".png", sheet)[1].tobytes(),
+                               follow_symlinks=True)
             print(f"sheet of {len(missed)} newly missed objects: {Path(args.sheet)}")
     if args.html:
         from harness.compare import parse_ref
         from reports.html import comparison_html, run_crops
 
         crops = run_crops(parse_ref(args.b).run)
-        atomic_write_text(args.html, comparison_html(result.to_dict(), crops=crops))
+        atomic_write_text(args.html, comparison_html(result.to_dict(), crops=crops),
+                          follow_symlinks=True)
     return result.exit_code
 
 
@@ -274,6 +336,41 @@ def _cmd_fingerprint(args: argparse.Namespace) -> int:
     line = st.first_difference(mine, theirs)
     print(f"every stage is identical to {args.diff}" if line is None else line)
     return 0 if line is None else 1
+
+
+class _PipeSafe(io.TextIOBase):
+    """Standard output that goes quiet when its reader has gone (``harness compare |
+    head``): the command still writes its files and keeps its exit code, instead of a
+    BrokenPipeError that a CI job would read as exit 1."""
+
+    def __init__(self, real):
+        self.real = real
+
+    def writable(self) -> bool:
+        return True
+
+    def write(self, text: str) -> int:
+        try:
+            self.real.write(text)
+        except BrokenPipeError:
+            self._quiet()
+        return len(text)
+
+    def flush(self) -> None:
+        try:
+            self.real.flush()
+        except BrokenPipeError:
+            self._quiet()
+
+    def _quiet(self) -> None:
+        # Later writes and the interpreter's last flush go to /dev/null, not the pipe.
+        try:
+            fd = self.real.fileno()
+        except (AttributeError, OSError, ValueError):
+            return
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, fd)
+        os.close(devnull)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -314,6 +411,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true",
                    help="replace a run folder that holds another config's run")
     p.add_argument("--workers", type=int, default=None, help="local worker processes")
+    p.add_argument("--time-limit", type=float, default=600.0, metavar="SECONDS",
+                   help="seconds each plug-in call may take per frame before it is that "
+                        "method's failure (default 600)")
     p.add_argument("--dask", default=None, metavar="ADDRESS", help="Dask scheduler address")
     p.add_argument("--out", default=None, help="run folder (default runs/NAME-sSEED)")
     p.add_argument("--cache", default=None, help="frame cache folder")
@@ -376,10 +476,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("run_dir")
     p.set_defaults(func=_cmd_report)
 
-    p = sub.add_parser("cache", help="the frame cache: info, verify (read every entry), clear")
+    p = sub.add_parser("cache", help="the frame cache: info, verify (prove every entry), clear")
     p.add_argument("action", choices=("info", "verify", "clear"))
     p.add_argument("--cache", default=None, help="frame cache folder")
     p.add_argument("--remove", action="store_true", help="with verify: delete bad entries")
+    p.add_argument("--run", action="append", metavar="DIR",
+                   help="with verify: also the task files of this run folder (or the "
+                        "frame records of a tuning folder); repeatable")
     p.set_defaults(func=_cmd_cache)
 
     p = sub.add_parser("check", help="compare a run with a baseline; exit 1 on any change "
@@ -410,6 +513,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sheet", default=None, metavar="PNG",
                    help="a sheet of crops around the objects B newly misses")
     p.add_argument("--html", default=None, metavar="FILE", help="a self-contained HTML page")
+    p.add_argument("--allow-partial", action="store_true",
+                   help="compare a run that did not finish (refused otherwise, exit 2); "
+                        "the outputs then say which side is partial")
     p.set_defaults(func=_cmd_compare)
     return parser
 
@@ -421,8 +527,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
     parser = build_parser()
     args = parser.parse_args(argv)
+    out = _PipeSafe(sys.stdout)
     try:
-        return int(args.func(args))
+        with contextlib.redirect_stdout(out):
+            code = int(args.func(args))
+        out.flush()
+        return code
     except (ValueError, TypeError, FileNotFoundError, KeyError, LookupError,
             IsADirectoryError, NotADirectoryError, PermissionError) as exc:
         if args.debug:
@@ -431,9 +541,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         text = str(message).splitlines()[0] if str(message) else type(exc).__name__
         print(f"harness {args.command}: error: {text}", file=sys.stderr)
         return 2
+    except OSError as exc:  # a read-only or full disk, a file-size limit, ...
+        if args.debug:
+            raise
+        print(f"harness {args.command}: error: {_os_error(exc)}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print(f"harness {args.command}: interrupted; finished work is kept", file=sys.stderr)
         return 130
+
+
+def _os_error(exc: OSError) -> str:
+    """One line for an error of the file system: what failed, on which file, and why."""
+    where = f" {exc.filename!r}" if exc.filename else ""
+    why = exc.strerror or str(exc) or type(exc).__name__
+    return f"cannot write or read{where}: {why}".splitlines()[0]
 
 
 if __name__ == "__main__":

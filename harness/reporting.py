@@ -8,7 +8,6 @@ cache is read.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import cv2
@@ -39,14 +38,15 @@ def _manifest(run: Path) -> dict:
 
 def _tasks(run: Path, manifest: dict) -> dict[str, dict]:
     """Task files of the finished frames that saved figure data, by scene hash."""
+    from harness.runfolder import read_task_file
+
     out = {}
     for key in manifest.get("tasks", {}).get("finished", []):
-        p = run / "tasks" / f"{key}.json"
-        try:
-            data = json.loads(p.read_text())
-        except (OSError, ValueError):
+        try:  # a task file edited or damaged since the run is not shown
+            data = read_task_file(run / "tasks" / f"{key}.json")
+        except ValueError:
             continue
-        if isinstance(data, dict) and f"frames/{key}.png" in data.get("figures", []):
+        if f"frames/{key}.png" in data.get("figures", []):
             out[key] = data
     return out
 
@@ -153,7 +153,7 @@ def write_summaries(run_dir: str | Path, manifest: dict | None = None, *,
     results = pd.read_csv(run / "results.csv", dtype={"method": str, "sigma": str})
     if kind == "edges" and "bands" in results and bands and not results.empty:
         table = edge_band_stats(results, bands, resamples=resamples)
-        atomic_write_text(run / "edge_bands_stats.csv", table.to_csv(index=False))
+        atomic_write_text(run / "edge_bands_stats.csv", table.to_csv(index=False), inside=run)
         written.append("edge_bands_stats.csv")
     if kind == "recognition":
         names = ("regime_cells.csv", "regime_difference.csv")
@@ -175,7 +175,7 @@ def write_summaries(run_dir: str | Path, manifest: dict | None = None, *,
             if table.empty:
                 (run / name).unlink(missing_ok=True)
             else:
-                atomic_write_text(run / name, table.to_csv(index=False))
+                atomic_write_text(run / name, table.to_csv(index=False), inside=run)
                 written.append(name)
     if kind == "holes":
         from harness.holes_compare import holes_comparison
@@ -196,11 +196,24 @@ def write_summaries(run_dir: str | Path, manifest: dict | None = None, *,
 
 def report_run(run_dir: str | Path) -> Path:
     """Write the report of a run, whatever its experiment kind, and its self-contained
-    ``report.html``; return the path of ``report.md``."""
+    ``report.html``; return the path of ``report.md``.
+
+    A recognition run's tables are validated first (:mod:`harness.runfolder`, as check
+    and compare read them). A partial run (interrupted, tasks or methods failed) is
+    reported, and every text written says so (:func:`reports._io.partial_notice`).
+    """
+    from reports._io import partial_note, partial_notice
     from reports.html import write_run_html
 
-    path = _report(Path(run_dir))
-    write_run_html(run_dir)
+    run = Path(run_dir)
+    manifest = _manifest(run)
+    if manifest.get("kind") == "recognition":
+        from harness.runfolder import load_recognition_run
+
+        load_recognition_run(run)  # a damaged table: one line, before anything is written
+    with partial_notice(partial_note(run, manifest)):
+        path = _report(run)
+        write_run_html(run_dir)
     return path
 
 

@@ -12,9 +12,10 @@ Layout of a run folder::
 A run folder belongs to one experiment config: a run with another config refuses it
 (``force=True`` replaces it). A lock keeps two runs out of one folder at once. A task's
 file is written atomically when it finishes, so a killed run loses only the tasks in
-flight; the next run reuses a task file only when its schema is sound and its config hash
-and code fingerprint (:func:`scenes.fingerprint.code_fingerprint`) match, so results
-always come from today's code. The tables are rebuilt from the task files every time.
+flight; the next run reuses a task file only when its checksum, schema, frame (its spec)
+config hash and code fingerprint (:func:`scenes.fingerprint.code_fingerprint`) all
+match, so results always come from today's code and a file edited by hand is computed
+again. The tables are rebuilt from the task files every time.
 """
 
 from __future__ import annotations
@@ -36,13 +37,15 @@ from harness.config import Experiment, load_experiment
 from harness.executor import run_tasks
 from harness.pipeline import check_methods, plugin_sources
 from harness.real_pairs import PAIR_TASKS
+from harness.runfolder import read_task_file
+from harness.sandbox import DEFAULT_TIME_LIMIT, check_time_limit
 from harness.tasks import TASKS, TaskJob, panel_frames
 from scenes.fingerprint import code_fingerprint
 from scenes.spec import SceneSpec
-from scenes.store import atomic_write_bytes, atomic_write_text, cache_dir
+from scenes.store import atomic_write_bytes, atomic_write_text, check_root, sealed_json
 
 #: Version of the task-file layout; files of another version are computed again.
-TASK_SCHEMA = 2
+TASK_SCHEMA = 3
 #: Tables rebuilt from the task files: file name -> key in a task file.
 TABLES = {"results.csv": "rows", "outcomes.csv": "outcomes",
           "false_positives.csv": "false_positives"}
@@ -52,6 +55,10 @@ COLUMNS = {"outcomes.csv": ["seed", "experiment", "scene", "scene_hash", "frame_
                             "object_pixels", "hit", "candidate", "crop_box"],
            "false_positives.csv": ["seed", "experiment", "scene", "scene_hash", "frame_seed",
                                    "clutter", "method", "candidate", "x", "y", "range_m"]}
+#: The header of a recognition run's ``results.csv`` when no frame finished.
+RESULT_HEADER = ["seed", "experiment", "scene", "scene_hash", "frame_seed", "clutter",
+                 "method", "sigma", "objects", "candidates", "true_positives",
+                 "false_negatives", "false_positives"]
 #: A run stops early when its first tasks all fail with one error (a broken install,
 #: not a bad frame): this many of them.
 FAIL_FAST = 3
@@ -116,6 +123,8 @@ def task_problem(data: object, frame: _Frame, config_hash: str, digest: str, *,
         return "made by other code or library versions"
     if data.get("scene_hash") != frame.key or data.get("seed") != frame.seed:
         return "made for another frame"
+    if data.get("spec") != json.loads(json.dumps(frame.spec.to_dict())):
+        return "its spec is another frame's"
     for key in TABLES.values():
         rows = data.get(key)
         if not isinstance(rows, list) or not all(isinstance(r, dict) for r in rows):
@@ -129,58 +138,149 @@ def task_problem(data: object, frame: _Frame, config_hash: str, digest: str, *,
     return None
 
 
+def task_file_problem(path: str | Path) -> str | None:
+    """Why a task file does not prove it is the task its name says (``None`` when it
+    does): unreadable, checksum, schema, or a spec whose hash is not the file's name.
+    What :func:`run_experiment` also checks on reuse, without the experiment."""
+    path = Path(path)
+    try:
+        data = read_task_file(path)
+        key = SceneSpec.from_dict(data.get("spec")).content_hash()
+    except (TypeError, ValueError) as exc:
+        return str(exc).splitlines()[0]
+    if data.get("schema") != TASK_SCHEMA:
+        return f"schema {data.get('schema')!r}, expected {TASK_SCHEMA}"
+    if path.stem != key or data.get("scene_hash") != key:
+        return "holds the task of another frame (its spec's hash is not its name)"
+    return None
+
+
 def _read_task(path: Path, frame: _Frame, config_hash: str, digest: str, *,
                reuse: bool = True) -> dict | None:
     try:
-        data = json.loads(path.read_text())
-    except (OSError, ValueError):
+        data = read_task_file(path)
+    except ValueError:
         return None
     problem = task_problem(data, frame, config_hash, digest, reuse=reuse)
     return data if problem is None else None
 
 
-def _claim(run_dir: Path, exp: Experiment, force: bool) -> None:
-    """Make ``run_dir`` this config's, refusing a folder that holds another config's run."""
+class _DamagedOwner(ValueError):
+    """``run.json`` exists but does not say which config owns the folder."""
+
+
+def _owner(run_dir: Path) -> dict | None:
+    """The folder's ``run.json`` record (``None`` when there is none), or
+    :class:`_DamagedOwner` naming the file and what is wrong with it."""
     owner = run_dir / "run.json"
-    if owner.exists():
-        try:
-            held = json.loads(owner.read_text())
-        except ValueError:
-            held = {}
-        same = isinstance(held, dict) and held.get("config_hash") == exp.config_hash
-        if not same and not force:
-            what = held.get("experiment", "?") if isinstance(held, dict) else "?"
-            raise ValueError(f"{run_dir} holds a run of another config ({what}, config hash "
-                             f"{held.get('config_hash') if isinstance(held, dict) else '?'}, "
-                             f"this one is {exp.config_hash}); choose another --out or "
-                             "pass --force to replace it")
-        if not same:
-            _clear(run_dir)
-    elif run_dir.is_dir() and any(p.name != ".lock" for p in run_dir.iterdir()):
-        if _legacy_run_of(run_dir, exp.name):
-            _clear(run_dir)  # a run of this experiment from before run folders were owned
-        elif not force:
-            raise ValueError(f"{run_dir} is not empty and is not a run folder; choose another "
-                             "--out or pass --force to replace its contents")
-        else:
-            _clear(run_dir)
-    atomic_write_text(owner, json.dumps({"experiment": exp.name,
-                                         "config_hash": exp.config_hash}, indent=1))
-
-
-def _legacy_run_of(run_dir: Path, name: str) -> bool:
+    if not owner.exists() and not owner.is_symlink():
+        return None
+    why = None
     try:
-        manifest = json.loads((run_dir / "manifest.json").read_text())
+        held = json.loads(owner.read_bytes())
+    except OSError as exc:
+        why = f"cannot be read ({exc.strerror})"
+    except UnicodeDecodeError:
+        why = "is not UTF-8 text"
+    except ValueError as exc:
+        why = f"is not valid JSON ({exc})"
+    else:
+        if not (isinstance(held, dict) and isinstance(held.get("experiment"), str)
+                and isinstance(held.get("config_hash"), str)):
+            why = "is not a run record (it lacks `experiment` or `config_hash`)"
+    if why is not None:
+        raise _DamagedOwner(f"{owner} {why}, so it does not say which config owns "
+                            f"{run_dir}; remove it or choose another --out")
+    return held
+
+
+def _harness_run(run_dir: Path) -> str | None:
+    """The experiment of a run of this harness found in ``run_dir`` by its manifest (a
+    folder from before run folders were owned, or whose run.json was lost), else None."""
+    try:
+        manifest = json.loads((run_dir / "manifest.json").read_bytes())
     except (OSError, ValueError):
+        return None
+    ok = isinstance(manifest, dict) and isinstance(manifest.get("experiment"), str) and (
+        "kind" in manifest and "config_hash" in manifest)
+    return manifest["experiment"] if ok else None
+
+
+#: What a run writes into its folder as folders, and the lock file.
+_SUBFOLDERS = ("tasks", "figures")
+
+
+def _claim_plan(run_dir: Path, exp: Experiment, force: bool) -> bool:
+    """Whether ``run_dir`` can be this config's and must be emptied first; a
+    ``ValueError`` (before anything is written) when it is refused.
+
+    Refused: a folder of another config's run (unless ``force``), a damaged ``run.json``
+    (unless ``force`` and the manifest shows a run of this harness), a lock or subfolder
+    that is a symbolic link or not what it should be (unless ``force``, which removes the
+    link, never what it points to), and, whatever ``force`` says, a non-empty folder that
+    holds no run of this harness: ``force`` replaces runs, not other people's files.
+    """
+    if not run_dir.exists():
         return False
-    return isinstance(manifest, dict) and manifest.get("experiment") == name
+    odd = [p for p in (run_dir / n for n in _SUBFOLDERS)
+           if p.is_symlink() or (p.exists() and not p.is_dir())]
+    lock = run_dir / ".lock"
+    if lock.is_symlink() or (lock.exists() and not lock.is_file()):
+        odd.append(lock)
+    try:
+        held = _owner(run_dir)
+    except _DamagedOwner:
+        if not (force and _harness_run(run_dir)):
+            raise
+        return True
+    if held is not None:
+        if held["config_hash"] != exp.config_hash:
+            if not force:
+                raise ValueError(f"{run_dir} holds a run of another config "
+                                 f"({held['experiment']}, config hash {held['config_hash']}, "
+                                 f"this one is {exp.config_hash}); choose another --out or "
+                                 "pass --force to replace it")
+            return True
+    elif any(p.name != ".lock" for p in run_dir.iterdir()):
+        found = _harness_run(run_dir)
+        if found is None:
+            raise ValueError(f"{run_dir} is not empty and holds no run of this harness (no "
+                             "run.json, no run manifest); refusing to use or empty it, even "
+                             "with --force: choose another --out")
+        if found != exp.name and not force:
+            raise ValueError(f"{run_dir} holds a run of another experiment ({found}); "
+                             "choose another --out or pass --force to replace it")
+        return True  # a run from before run folders were owned
+    if odd:
+        if not force:
+            raise ValueError(f"{odd[0]} is a symbolic link or not a folder of the run; "
+                             "nothing is written outside the run folder: remove it or pass "
+                             "--force to replace the run")
+        return True
+    return False
+
+
+def _write_owner(run_dir: Path, exp: Experiment, state: str) -> None:
+    """``run.json``: which config owns the folder, and whether a run is writing it
+    (``"running"``: a run that stopped without a word, killed, left its folder so)."""
+    atomic_write_text(run_dir / "run.json", json.dumps(
+        {"experiment": exp.name, "config_hash": exp.config_hash, "state": state}, indent=1),
+        inside=run_dir)
+
+
+def _remove(p: Path) -> None:
+    """Delete ``p``; a symbolic link is removed itself, never followed."""
+    if p.is_dir() and not p.is_symlink():
+        shutil.rmtree(p)
+    else:
+        p.unlink()
 
 
 def _clear(run_dir: Path) -> None:
+    """Empty a run folder (but its lock)."""
     for p in run_dir.iterdir():
-        if p.name == ".lock":
-            continue
-        shutil.rmtree(p) if p.is_dir() else p.unlink()
+        if p.name != ".lock" or p.is_symlink():
+            _remove(p)
 
 
 class _Signals:
@@ -209,8 +309,11 @@ def run_experiment(experiment: str | Path, *, seed: int | None = None,
                    seeds: Sequence[int] | None = None, out: str | Path | None = None,
                    workers: int | None = None, dask: str | None = None,
                    cache_root: str | Path | None = None, quiet: bool = False,
-                   force: bool = False) -> Path:
+                   force: bool = False, time_limit: float = DEFAULT_TIME_LIMIT) -> Path:
     """Run (or resume) an experiment on one seed or several; return the run folder.
+
+    ``time_limit`` is the seconds each plug-in call may take (:mod:`harness.sandbox`);
+    a call past it is that method's failure on that frame.
 
     Raises
     ------
@@ -232,31 +335,72 @@ def run_experiment(experiment: str | Path, *, seed: int | None = None,
     if first.pairs_dir is not None and len(seed_list) > 1:
         raise ValueError(f"experiment {first.name!r} reads pairs from {first.pairs_dir}, "
                          f"which have no seeds to vary; got seeds {list(seed_list)}")
+    time_limit = check_time_limit(time_limit, "--time-limit")
+    check_run_size(first, seed_list)
     exps = {s: load_experiment(experiment, seed=s) for s in seed_list}
     exp = exps[seed_list[0]]
+    # Everything that can be refused is refused before anything is written: a plug-in
+    # that cannot be imported, a cache that cannot serve, a folder that is not ours.
+    check_methods(exp.methods, exp.pipeline)
+    root = str(check_root(cache_root))
     run_dir = _check_out(out) if out is not None else default_run_dir(exp.name, seed_list)
+    _claim_plan(run_dir, exp, force)
     run_dir.mkdir(parents=True, exist_ok=True)
-    lock = FileLock(str(run_dir / ".lock"))
+    lock_path = run_dir / ".lock"
+    if lock_path.is_symlink() or (lock_path.exists() and not lock_path.is_file()):
+        _remove(lock_path)  # only with force (else refused above): the link, not its target
+    had_lock = lock_path.exists()
+    lock = FileLock(str(lock_path))
     try:
         lock.acquire(timeout=0)
     except Timeout:
         raise ValueError(f"another `harness run` is using {run_dir}; wait for it or choose "
                          "another --out") from None
     try:
-        _claim(run_dir, exp, force)
-        return _run(exps, seed_list, run_dir, experiment, workers, dask, cache_root, quiet)
+        try:
+            clear = _claim_plan(run_dir, exp, force)  # again, now that no one else can
+        except ValueError:
+            lock.release()
+            if not had_lock:
+                lock_path.unlink(missing_ok=True)
+            raise
+        if clear:
+            _clear(run_dir)
+        _write_owner(run_dir, exp, "running")
+        out_dir = _run(exps, seed_list, run_dir, experiment, workers, dask, root, quiet,
+                       time_limit)
+        _write_owner(run_dir, exp, "finished")
+        return out_dir
+    except (RunFailed, RunInterrupted):
+        _write_owner(run_dir, exp, "finished")  # the manifest says what is missing
+        raise
     finally:
-        lock.release()
+        if lock.is_locked:
+            lock.release()
+
+
+def check_run_size(exp: Experiment, seeds: Sequence[int]) -> int:
+    """The number of frames a run of ``exp`` over ``seeds`` makes, or ``ValueError``
+    when it exceeds :data:`harness.config.MAX_FRAMES` (counted before any spec is built
+    or anything written)."""
+    from harness.config import MAX_FRAMES
+
+    counts = exp.count if isinstance(exp.count, tuple) else (exp.count,)
+    per_seed = sum(counts) * (len(exp.clutter) if exp.clutter else 1)
+    total = per_seed * len(seeds)
+    if total > MAX_FRAMES:
+        raise ValueError(f"a run of {exp.name} over {len(seeds)} seed(s) makes {total} "
+                         f"frames ({per_seed} per seed); at most {MAX_FRAMES} per run: give "
+                         "fewer seeds or a smaller count")
+    return total
 
 
 def _run(exps: dict[int, Experiment], seed_list, run_dir: Path, source, workers, dask,
-         cache_root, quiet) -> Path:
+         root: str, quiet, time_limit: float) -> Path:
     exp = exps[seed_list[0]]
-    check_methods(exp.methods, exp.pipeline)
     code = {**code_fingerprint(), "plugins": plugin_sources(exp.methods, exp.pipeline)}
     # Plug-ins live outside the fingerprinted packages: their source counts too.
     digest = code["digest"] + (f"+{code['plugins']}" if code["plugins"] else "")
-    root = str(Path(cache_root) if cache_root is not None else cache_dir())
     frames = [_Frame(s, spec) for s in seed_list for spec in exps[s].scene_specs()]
     tasks_dir = run_dir / "tasks"
     tasks_dir.mkdir(exist_ok=True)
@@ -268,7 +412,8 @@ def _run(exps: dict[int, Experiment], seed_list, run_dir: Path, source, workers,
             if _read_task(task_path(f), f, exp.config_hash, digest) is None]
     reused = len(frames) - len(todo)
     panels = {frames[i] for i in panel_frames(exp.kind, [f.spec for f in frames])}
-    jobs = [TaskJob(exps[f.seed], f.spec, f.seed, root, artefacts=f in panels) for f in todo]
+    jobs = [TaskJob(exps[f.seed], f.spec, f.seed, root, artefacts=f in panels,
+                    time_limit=time_limit) for f in todo]
     failures: list[dict] = []
     interrupted: RunInterrupted | None = None
     stopped_early = False
@@ -295,11 +440,11 @@ def _run(exps: dict[int, Experiment], seed_list, run_dir: Path, source, workers,
                                          "message": text, "traceback": ""})
                     names = _write_figures(run_dir, result.pop("figures", {}))
                     peak_mb = max(peak_mb, float(result.get("peak_rss_mb", 0.0)))
-                    atomic_write_text(task_path(f), json.dumps(
+                    atomic_write_text(task_path(f), sealed_json(
                         {"schema": TASK_SCHEMA, "config_hash": exp.config_hash,
                          "code": digest, "scene": f.spec.name, "scene_hash": f.key,
                          "seed": f.seed, "spec": f.spec.to_dict(), "figures": names,
-                         "outcomes": [], "false_positives": [], **result}))
+                         "outcomes": [], "false_positives": [], **result}), inside=run_dir)
             finally:
                 results.close()  # stops the workers when the loop ended early
         except RunInterrupted as exc:
@@ -328,7 +473,8 @@ def _run(exps: dict[int, Experiment], seed_list, run_dir: Path, source, workers,
                   "missing": [f.key for f in frames
                               if f.key not in finished and f.key not in failed_keys]},
         "code": code, "git_revision": code["git_revision"], "packages": _versions(),
-        "executor": {"dask": dask} if dask else {"workers": workers},
+        "executor": {**({"dask": dask} if dask else {"workers": workers}),
+                     "time_limit_s": time_limit},
         "timings": {"wall_s": round(elapsed, 3), "tasks_run": len(todo) - len(failures),
                     "tasks_reused": reused,
                     "peak_worker_memory_mb": round(peak_mb, 1) if peak_mb else None},
@@ -339,7 +485,8 @@ def _run(exps: dict[int, Experiment], seed_list, run_dir: Path, source, workers,
         from harness.reporting import write_summaries
 
         manifest["summaries"] = write_summaries(run_dir, manifest)
-    atomic_write_text(run_dir / "manifest.json", json.dumps(manifest, indent=1, default=str))
+    atomic_write_text(run_dir / "manifest.json", json.dumps(manifest, indent=1, default=str),
+                      inside=run_dir)
     if interrupted is not None:
         raise RunInterrupted(interrupted.signum,
                              f"interrupted; {len(finished)} of {len(frames)} tasks are kept "
@@ -358,14 +505,31 @@ def _all_alike(failures: list[dict], completed: int, total: int) -> bool:
 
 
 def _failure_text(failures: list[dict], total: int, run_dir: Path, stopped: bool) -> str:
-    f = failures[0]
-    head = (f"the first {len(failures)} tasks all failed alike; stopped the run"
-            if stopped else f"{len(failures)} of {total} tasks failed")
-    names = ", ".join(x["scene"] or x["scene_hash"] for x in failures[:5])
-    tb = "\n".join("    " + line for line in f.get("traceback", "").splitlines())
-    return (f"{head} ({names}); the others are kept in {run_dir}\n"
-            f"  first failure, {f['scene'] or f['scene_hash']}: {f['type']}: {f['message']}"
-            + (f"\n{tb}" if tb else ""))
+    """The run's failures: tasks that failed whole, then each method that failed, in one
+    line naming it (its first error, and on how many frames)."""
+    tasks = [f for f in failures if not f.get("method")]
+    methods: dict[str, list[dict]] = {}
+    for f in failures:
+        if f.get("method"):
+            methods.setdefault(f["method"], []).append(f)
+    parts = []
+    if tasks:
+        names = ", ".join(x["scene"] or x["scene_hash"] for x in tasks[:5])
+        parts.append(f"the first {len(tasks)} tasks all failed alike; stopped the run "
+                     f"({names})" if stopped else f"{len(tasks)} of {total} tasks failed "
+                     f"({names})")
+    if methods:
+        parts.append(f"{len(methods)} method(s) failed: " + ", ".join(
+            f"{m} on {len(fs)} of {total} frames" for m, fs in methods.items()))
+    lines = [f"{'; '.join(parts)}; the others are kept in {run_dir}"]
+    if tasks:
+        f = tasks[0]
+        lines.append(f"  first failure, {f['scene'] or f['scene_hash']}: {f['type']}: "
+                     f"{f['message']}")
+        lines += ["    " + line for line in f.get("traceback", "").splitlines()]
+    for fs in methods.values():
+        lines.append(f"  {fs[0]['message']}")
+    return "\n".join(lines)
 
 
 def _edge_summary(run_dir: Path, exp: Experiment) -> None:
@@ -380,7 +544,7 @@ def _edge_summary(run_dir: Path, exp: Experiment) -> None:
     for m, sub in results.groupby("method", sort=False):
         counts = [json.loads(x) for x in sub["sweep"]]
         out[m] = benchmark([np.asarray(c) for c in counts], exp.evaluation.thresholds)
-    atomic_write_text(run_dir / "edge_summary.json", json.dumps(out, indent=1))
+    atomic_write_text(run_dir / "edge_summary.json", json.dumps(out, indent=1), inside=run_dir)
 
 
 def _recognition_summary(run_dir: Path) -> None:
@@ -393,12 +557,12 @@ def _recognition_summary(run_dir: Path) -> None:
     if outcomes.empty:
         return
     atomic_write_text(run_dir / "table1_stats.csv",
-                      recognition_stats(outcomes, fps).to_csv(index=False))
+                      recognition_stats(outcomes, fps).to_csv(index=False), inside=run_dir)
 
 
 def _write_figures(run_dir: Path, figures: dict[str, bytes]) -> list[str]:
     for name, data in figures.items():
-        atomic_write_bytes(run_dir / "figures" / name, data)
+        atomic_write_bytes(run_dir / "figures" / name, data, inside=run_dir)
     return sorted(figures)
 
 
@@ -422,9 +586,9 @@ def _write_tables(run_dir: Path, frames, task_path, config_hash: str, digest: st
     for name, rows in parts.items():
         if name == "results.csv" or items:
             table = pd.DataFrame(rows)
-            if table.empty and name in COLUMNS:
-                table = pd.DataFrame(columns=COLUMNS[name])
-            atomic_write_text(run_dir / name, table.to_csv(index=False))
+            if table.empty and recognition:  # a header, so that readers see the table
+                table = pd.DataFrame(columns=COLUMNS.get(name, RESULT_HEADER))
+            atomic_write_text(run_dir / name, table.to_csv(index=False), inside=run_dir)
         else:
             (run_dir / name).unlink(missing_ok=True)
     return finished

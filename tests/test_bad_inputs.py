@@ -442,6 +442,16 @@ def _error_cases():
         EDGES, (16, 16), need_gradients=True), TypeError, "detector")
     add("check_output-result-EdgeResult-shape", lambda: detectors.check_output(
         res, (8, 8), need_gradients=True, name="my_detector"), TypeError, "my_detector")
+    import dataclasses
+
+    for field, value, exc in (("magnitude", np.full((16, 16), np.nan, np.float32), ValueError),
+                              ("gx", np.full((16, 16), np.inf, np.float32), ValueError),
+                              ("gy", np.full((16, 16), "x"), TypeError),
+                              ("edges", np.zeros((16, 16), np.float32), TypeError)):
+        bad = dataclasses.replace(res, **{field: value})
+        add(f"check_output-result-{field}-{np.asarray(value).dtype}",
+            lambda b=bad: detectors.check_output(b, (16, 16), need_gradients=True,
+                                                 name="mine"), exc, field)
 
     # Files hardened elsewhere (edges.py, scale.py, lindeberg.py, baselines.py): a few
     # cases; those that fail today are xfail with the fix they need.
@@ -471,6 +481,25 @@ def _error_cases():
                          ("levels", 2, ValueError), ("levels", math.nan, ValueError),
                          ("ratio", 1.0, ValueError), ("ratio", None, TypeError)):
         other(f"ScaleBank-{name}-{v!r}", lambda n=name, v=v: rs.ScaleBank(**{n: v}), exc, name)
+
+    # Issue 22: booleans that are not bools, images too small to match, and images whose
+    # magnitude leaves float32's range (both ends) for their squared responses.
+    for what, v in (("str-no", "no"), ("str-False", "False"), ("int", 1), ("None", None)):
+        add(f"gaussian_gradient-normalized-{what}",
+            lambda v=v: rs.gaussian_gradient(IMG, 1.0, normalized=v), TypeError, "normalized")
+    for shape in ((1, 1), (2, 8), (8, 2)):
+        tiny = np.zeros(shape, np.float32)
+        add(f"{sm}-left-tiny-{shape[0]}x{shape[1]}",
+            lambda t=tiny: rs.stereo_match(t, t, 1), ValueError, "left")
+    for what, f in (("huge", 1e30), ("tiny", 1e-30)):
+        add(f"detect_edges-image-magnitude-{what}",
+            lambda f=f: rs.detect_edges(IMG * np.float32(f), 1.0), ValueError, "image")
+        add(f"detect_corners-image-magnitude-{what}",
+            lambda f=f: rs.detect_corners(IMG * np.float32(f), 1.0), ValueError, "image")
+        add(f"{sm}-left-magnitude-{what}",
+            lambda f=f: rs.stereo_match(LEFT * np.float32(f), RIGHT, 8), ValueError, "left")
+        add(f"{sm}-right-magnitude-{what}",
+            lambda f=f: rs.stereo_match(LEFT, RIGHT * np.float32(f), 8), ValueError, "right")
 
     # scene specs
     for name, integer in (("width", True), ("height_px", True), ("fx", False),
@@ -593,12 +622,14 @@ def _degenerate_cases():
         assert np.array_equal(np.isfinite(d.values), d.valid)
 
     def metrics_all_invalid():
+        # Nothing evaluated: the rates are NaN like the errors, not 0 ("nothing wrong").
         m = rs.stereo_metrics(np.full((4, 4), np.nan), np.ones((4, 4)), np.ones((4, 4), bool))
-        assert m.coverage == 0.0 and m.bad1 == 0.0 and math.isnan(m.mae)  # documented
+        assert m.coverage == 0.0 and math.isnan(m.mae)
+        assert math.isnan(m.bad1) and math.isnan(m.bad2)  # documented
 
     def metrics_no_truth():
         m = rs.stereo_metrics(np.ones((4, 4)), np.ones((4, 4)), np.zeros((4, 4), bool))
-        assert m.coverage == 0.0 and _finite(m.bad1, m.bad2)
+        assert math.isnan(m.coverage) and math.isnan(m.bad1) and math.isnan(m.bad2)
 
     def range_all_invalid():
         r = rs.range_from_disparity(np.zeros((16, 16)), RIG)
@@ -872,6 +903,48 @@ def _cli_cases():
          ()),
         ("render-out-file", ["render", "ordnance", "--count", "1", "--out", "{tmp}/afile"], 2,
          "out", ()),
+        # issue 22: text encodings, a metric typo, documented bounds, bad caches
+        ("run-toml-bom", ["run", "{tmp}/bom.toml", "--out", "{tmp}/bom"], 2,
+         "bom.toml: [scenes].count: must be an integer from 1", ()),
+        ("run-toml-not-utf8", ["run", "{tmp}/latin1.toml", "--out", "{tmp}/l1"], 2,
+         "latin1.toml: not UTF-8", ()),
+        ("run-metrics-typo", ["run", "{tmp}/typo.toml", "--out", "{tmp}/typo"], 2,
+         "did you mean 'false_negatives'", ()),
+        ("run-count-huge", ["run", "{tmp}/huge.toml", "--out", "{tmp}/huge"], 2, "count", ()),
+        ("run-seeds-huge", ["run", "table1", "--seeds", "0-99999", "--out", "{tmp}/s"], 2,
+         "seeds", ()),
+        ("run-seeds-too-many-frames", ["run", "table1", "--seeds", "0-2000", "--out",
+                                       "{tmp}/s2"], 2, "frames", ()),
+        ("run-seed-huge", ["run", "table1", "--seed", str(2**40), "--out", "{tmp}/s3"], 2,
+         "seed", ()),
+        ("run-max-disparity-huge", ["run", "{tmp}/disp.toml", "--out", "{tmp}/disp"], 2,
+         "max_disparity", ()),
+        ("run-cache-file", ["run", "table1-ci", "--cache", "{tmp}/afile", "--out", "{tmp}/c"],
+         2, "is a file", ()),
+        ("render-cache-file", ["render", "ordnance", "--count", "1", "--cache", "{tmp}/afile",
+                               "--out", "{tmp}/rc"], 2, "is a file", ()),
+        ("render-count-huge", ["render", "ordnance", "--count", "10000000", "--out",
+                               "{tmp}/rh"], 2, "count", ()),
+        ("cache-verify-file", ["cache", "verify", "--cache", "{tmp}/afile"], 2, "is a file",
+         ()),
+        ("cache-info-file", ["cache", "info", "--cache", "{tmp}/afile"], 2, "is a file", ()),
+        ("cache-verify-run-missing", ["cache", "verify", "--cache", "{tmp}/emptycache",
+                                      "--run", "{tmp}/nope"], 2, "nope", ()),
+        ("compare-resamples-huge", ["compare", "{tmp}/runA", "{tmp}/runA", "--resamples",
+                                    "1000000000"], 2, "resamples", ()),
+        ("report-manifest-not-utf8", ["report", "{tmp}/badutf"], 2, "manifest.json", ()),
+        ("run-time-limit-zero", ["run", "table1-ci", "--time-limit", "0", "--out", "{tmp}/t0"],
+         2, "time-limit", ()),
+        ("run-time-limit-nan", ["run", "table1-ci", "--time-limit", "nan", "--out",
+                                "{tmp}/tn"], 2, "time-limit", ()),
+        ("run-time-limit-huge", ["run", "table1-ci", "--time-limit", "1e9", "--out",
+                                 "{tmp}/th"], 2, "time-limit", ()),
+        ("tune-cache-file", ["tune", "table1-ci", "--grid", "{tmp}/afile", "--seeds", "1000",
+                             "--cache", "{tmp}/afile"], 2, "is a file", ()),
+        ("compare-allow-partial-still-validates", ["compare", "{tmp}/runA:nomethod",
+                                                   "{tmp}/runA", "--allow-partial"], 2,
+         "nomethod", ()),
+        ("report-manifest-bom", ["report", "{tmp}/bomman"], 2, "results.csv", ()),
     ]
     usage = ()  # argparse's own errors: one line too (harness.cli._Parser)
     for id_, argv, match in (
@@ -899,6 +972,26 @@ def cli_tmp(tmp_path, monkeypatch):
     ci = (Path(harness.__file__).parent / "experiments" / "table1-ci.toml").read_text()
     (tmp_path / "bad.toml").write_text(re.sub(r"(?m)^count = .*$", "count = -4", ci))
     (tmp_path / "junk.toml").write_text("this is [[ not toml\n")
+    bad = re.sub(r"(?m)^count = .*$", "count = -4", ci)
+    (tmp_path / "bom.toml").write_bytes(b"\xef\xbb\xbf" + bad.encode())  # BOM: accepted
+    (tmp_path / "latin1.toml").write_bytes("# caf\xe9\n".encode("latin-1") + ci.encode())
+    shipped = Path(harness.__file__).parent / "experiments"
+    for name, extra in (("typo", '[metrics]\nfalse_negative = "higher"\n'),
+                        ("huge", "[scenes]\ncount = 10000000\n"),
+                        ("disp", "[pipeline]\nmax_disparity = 100000\n")):
+        (tmp_path / f"{name}.toml").write_text(
+            f'include = "table1-ci.toml"\nname = "{name}"\n{extra}')
+    (tmp_path / "table1-ci.toml").write_text((shipped / "table1-ci.toml").read_text())
+    (tmp_path / "table1.toml").write_text((shipped / "table1.toml").read_text())
+    badutf = tmp_path / "badutf"
+    badutf.mkdir()
+    (badutf / "manifest.json").write_bytes(b'{"kind": "recognition", "x": "\xff"}')
+    (badutf / "results.csv").write_text("a,b\n1,2\n")
+    bomman = tmp_path / "bomman"  # a BOM before a manifest is read past; its results are not
+    bomman.mkdir()
+    (bomman / "manifest.json").write_bytes(b"\xef\xbb\xbf" + json.dumps(
+        {"kind": "recognition", "experiment": "t"}).encode())
+    (bomman / "results.csv").write_text('method,frame\n"unterminated,0')
     trunc = tmp_path / "trunc"
     trunc.mkdir()
     (trunc / "manifest.json").write_text(json.dumps({"kind": "table1", "name": "t"}))
@@ -916,9 +1009,11 @@ def cli_tmp(tmp_path, monkeypatch):
     (tmp_path / "emptycache").mkdir()
     ra = tmp_path / "runA"
     ra.mkdir()
-    (ra / "manifest.json").write_text(json.dumps({"kind": "table1", "name": "a",
+    (ra / "manifest.json").write_text(json.dumps({"kind": "recognition", "name": "a",
                                                   "methods": ["x"]}))
-    (ra / "results.csv").write_text("method,frame\nx,0\n")
+    (ra / "results.csv").write_text(  # agrees with the per-item tables below
+        "seed,scene_hash,method,objects,false_negatives,false_positives\n"
+        "0,abc,x,1,0,0\n0,abd,x,1,1,0\n")
     (ra / "outcomes.csv").write_text(
         "experiment,seed,scene,scene_hash,frame_seed,method,object_id,range_m,yaw_deg,"
         "los_angle_deg,hit,candidate\n"
@@ -927,9 +1022,10 @@ def cli_tmp(tmp_path, monkeypatch):
         "experiment,seed,scene,scene_hash,frame_seed,method,candidate,x,y,range_m\n")
     rb = tmp_path / "runB"  # runA's method on other scenes
     rb.mkdir()
-    for f in ("manifest.json", "results.csv", "false_positives.csv"):
+    for f in ("manifest.json", "false_positives.csv"):
         (rb / f).write_text((ra / f).read_text())
-    (rb / "outcomes.csv").write_text((ra / "outcomes.csv").read_text().replace("abc", "zzz"))
+    for f in ("results.csv", "outcomes.csv"):
+        (rb / f).write_text((ra / f).read_text().replace("abc", "zzz"))
     return tmp_path
 
 

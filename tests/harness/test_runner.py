@@ -2,6 +2,7 @@
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -125,13 +126,25 @@ def test_check_passes_on_its_baseline_and_fails_when_degraded(tiny, tmp_path):
                                                    "false_positives": 1})))
     ok, lines = check(out, base)
     assert ok, lines
+    # Degrade the run consistently: its tables are read and checked against each other.
     degraded = tmp_path / "degraded"
-    degraded.mkdir()
-    (degraded / "manifest.json").write_text((out / "manifest.json").read_text())
+    shutil.copytree(out, degraded)
     results = pd.read_csv(out / "results.csv", dtype={"method": str})
-    results.loc[results["method"] == "variable", "false_positives"] += 1
-    results.loc[results.index[0], "false_negatives"] += 1
+    fps = pd.read_csv(out / "false_positives.csv", dtype={"method": str})
+    outcomes = pd.read_csv(out / "outcomes.csv", dtype={"method": str})
+    var = results["method"] == "variable"
+    results.loc[var, "false_positives"] += 1
+    extra = results.loc[var, [c for c in fps.columns if c in results.columns
+                              and c != "range_m"]].assign(candidate=999, x=0.0, y=0.0,
+                                                          range_m=10.0)
+    i = results.index[results["false_negatives"] < results["objects"]][0]
+    results.loc[i, "false_negatives"] += 1
+    key = ["seed", "scene_hash", "method"]
+    hit = outcomes.index[(outcomes[key] == results.loc[i, key]).all(axis=1) & outcomes["hit"]]
+    outcomes.loc[hit[0], "hit"] = False
     results.to_csv(degraded / "results.csv", index=False)
+    pd.concat([fps, extra]).to_csv(degraded / "false_positives.csv", index=False)
+    outcomes.to_csv(degraded / "outcomes.csv", index=False)
     ok, lines = check(degraded, base)
     assert not ok
     text = "\n".join(lines)
@@ -143,3 +156,20 @@ def test_unknown_experiment_lists_shipped(tmp_path):
                            str(tmp_path)], capture_output=True, text=True, timeout=SHORT_S)
     assert proc.returncode == 2
     assert "did you mean 'table1'" in proc.stderr and proc.stderr.count("\n") == 1
+
+
+@pytest.mark.parametrize("workers", [2, 3])
+def test_a_task_that_kills_its_worker_costs_only_itself(workers):
+    """A segfault or the OOM killer breaks the whole process pool: the tasks in flight are
+    run again one by one, so the one that kills its worker is the only one lost."""
+    from harness.executor import run_tasks
+
+    # eval is a builtin, so the spawned workers can unpickle it; one task exits hard.
+    jobs = ["2 + 2", "3 * 3", "__import__('os')._exit(7)", "10 - 1", "sum(range(5))",
+            "__import__('time').sleep(0.2) or 6"]
+    got = {i: (value, err) for i, value, err in run_tasks(eval, jobs, workers=workers,
+                                                          quiet=True)}
+    assert sorted(got) == list(range(len(jobs)))
+    assert {i: v for i, (v, e) in got.items() if e is None} == {0: 4, 1: 9, 3: 9, 4: 10, 5: 6}
+    err = got[2][1]
+    assert err.type == "WorkerDied" and "exit code 7" in err.message
