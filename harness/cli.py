@@ -157,9 +157,11 @@ def _cmd_tune(args: argparse.Namespace) -> int:
         print(f"harness tune: {exc}", file=sys.stderr)
         return 1
     choice = record["choice"]
-    print(f"chose size_fraction {choice['size_fraction']}, cues {choice['cues']}; rules: "
+    print(f"chose size_fraction {choice['size_fraction']}, cues {choice['cues']}; rules "
+          f"(misses/false positives within {record['fp_budget_per_frame']:g} per frame): "
           + ", ".join(f"{k} {v['rule_label']} ({v['false_negatives']}/"
-                      f"{v['false_positives']})" for k, v in choice["methods"].items()))
+                      f"{v['false_positives']}{'' if v['within_budget'] else ', over'})"
+                      for k, v in choice["methods"].items()))
     print(f"record: {out}/choice.json")
     if args.write:
         print(f"experiment written: {args.write}")

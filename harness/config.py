@@ -499,6 +499,8 @@ class _Cues(_Table):
     max_interior_edges: UnitFloat | None = None
     max_range: PosFloat | None = None
     merge_distance: PosFloat | None = None
+    regions: bool | None = None
+    region_max_range: PosFloat | None = None
 
     @field_validator("width_tolerance")
     @classmethod
@@ -525,6 +527,8 @@ class _Method(_Table):
     high_quantile: Quantile | None = None
     high_threshold: PosFloat | None = None
     low_ratio: Ratio | None = None
+    edges: Literal["truth"] | None = None
+    range: Literal["truth"] | None = None
 
     @field_validator("name")
     @classmethod
@@ -585,12 +589,16 @@ class _Method(_Table):
 
     @model_validator(mode="after")
     def _one_kind(self) -> _Method:
-        given = [k for k in ("sigma", "union", "baseline", "detector")
+        given = [k for k in ("sigma", "union", "baseline", "detector", "edges")
                  if getattr(self, k) is not None]
         if len(given) != 1:
             got = " and ".join(given) if given else "none"
             raise ValueError(f"method {self.name!r}: give exactly one of `sigma`, `union`, "
-                             f"`baseline` or `detector`, got {got}")
+                             f"`baseline`, `detector` or `edges`, got {got}")
+        if self.range is not None and (self.union is not None or self.baseline is not None):
+            raise ValueError(f"method {self.name!r}: `range` = {self.range!r} is for methods "
+                             "that use range (sigma, detector, edges); a union pools its "
+                             "members' and a baseline uses none")
         if self.params is not None and self.detector is None:
             raise ValueError(f"method {self.name!r}: `params` belong to a plug-in "
                              "`detector` only")
@@ -809,6 +817,10 @@ def _cross_checks(model: _Experiment) -> list[tuple[tuple, str]]:
                            "is not declared" + _hint(n, sorted(plain)))
                     issues.append((("methods", j, "union"),
                                    f"method {m.name!r} pools {n!r}, which {why}"))
+        if m.edges is not None and model.kind != "recognition":
+            issues.append((("methods", j, "edges"), "the true-edges oracle feeds the "
+                           "recognizer; it exists in recognition experiments only, not in "
+                           f"kind {model.kind!r}"))
         if m.baseline is not None and model.kind != "edges":
             issues.append((("methods", j, "baseline"), "classical baselines give edge maps "
                            f"only, for edge experiments; not for kind {model.kind!r}"))
@@ -907,7 +919,8 @@ _EVALUATION_FIELDS = frozenset(f.name for f in dataclasses.fields(Evaluation))
 #: rule, the clutter levels, the folders of outside pairs and disparities, the [render]
 #: table.
 UNHASHED_WHEN_UNSET = frozenset({"high_quantile", "high_threshold", "low_ratio", "clutter",
-                                 "pairs_dir", "disparity_dir", "export_dir", "render"})
+                                 "pairs_dir", "disparity_dir", "export_dir", "render",
+                                 "edges", "range"})
 
 
 @dataclass(frozen=True)
@@ -1217,7 +1230,8 @@ def experiment_from_dict(data: Mapping[str, Any], *, source: str = "experiment",
         methods.append(Method(name=m.name, sigma=sigma, union=tuple(m.union or ()),
                               baseline=m.baseline or "", detector=m.detector or "",
                               params=params, high_quantile=m.high_quantile,
-                              high_threshold=m.high_threshold, low_ratio=m.low_ratio))
+                              high_threshold=m.high_threshold, low_ratio=m.low_ratio,
+                              edges=m.edges, range=m.range))
     clutter = None
     if sc.clutter is not None and pairs_dir is None:
         levels = sc.clutter if isinstance(sc.clutter, list) else [sc.clutter]

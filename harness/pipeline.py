@@ -27,6 +27,7 @@ from harness import plugins, sandbox
 from rangescale import (
     FILL_METHODS,
     ScaleBank,
+    gaussian_gradient,
     lindeberg_scale,
     range_from_disparity,
     scale_from_range,
@@ -161,6 +162,12 @@ class Method:
     ``high_threshold`` is the absolute rule (a high threshold on the sigma-normalised
     gradient magnitude, where an ideal step of contrast ``c`` gives ``c / sqrt(2 pi)``),
     exclusive with ``high_quantile``; see :func:`method_thresholds`.
+
+    Oracles, the ceilings of a stage: ``range = "truth"`` gives the method the ground-truth
+    range instead of the experiment's range source (the scale map and the recognizer's
+    expected widths); ``edges = "truth"`` is a method of its own whose edges are the
+    frame's ground-truth edges (occluding contours and albedo edges), with the image
+    gradient at sigma 1 for their directions and strength: the recognizer alone.
     """
 
     name: str
@@ -172,13 +179,19 @@ class Method:
     high_quantile: float | None = None
     high_threshold: float | None = None
     low_ratio: float | None = None
+    edges: str | None = None
+    range: str | None = None
 
     def __post_init__(self) -> None:
         kinds = ((self.sigma is not None) + bool(self.union) + bool(self.baseline)
-                 + bool(self.detector))
+                 + bool(self.detector) + bool(self.edges))
         if kinds != 1:
             raise ValueError(f"method {self.name!r}: give exactly one of `sigma`, `union`, "
-                             "`baseline` or `detector`")
+                             "`baseline`, `detector` or `edges`")
+        for key in ("edges", "range"):
+            if getattr(self, key) not in (None, "truth"):
+                raise ValueError(f"method {self.name!r}: `{key}` must be 'truth' or unset, "
+                                 f"got {getattr(self, key)!r}")
         if isinstance(self.sigma, str) and self.sigma not in ("variable", "lindeberg"):
             raise ValueError(f"method {self.name!r}: unknown sigma {self.sigma!r}; use a "
                              "number, 'variable' or 'lindeberg'")
@@ -271,13 +284,16 @@ def method_call(m: Method, cfg: PipelineConfig) -> tuple[Callable, dict]:
         return plugins.resolve("lindeberg"), common
     if m.union:
         raise ValueError(f"method {m.name!r} pools other methods; it has no detector")
+    if m.edges:
+        raise ValueError(f"method {m.name!r} takes the frame's true edges; it has no "
+                         "detector")
     return plugins.resolve("constant"), {**common, "sigma": float(m.sigma)}
 
 
 def check_methods(methods: tuple[Method, ...], cfg: PipelineConfig) -> None:
     """Resolve every plug-in of an experiment now, so that a typo fails before rendering."""
     for m in methods:
-        if not m.union:
+        if not m.union and not m.edges:
             try:
                 method_call(m, cfg)
             except ValueError as exc:
@@ -529,15 +545,48 @@ def scale_facts(frame: Frame, cfg: PipelineConfig, range_m: np.ndarray, *,
     return out
 
 
+@dataclass
+class Recognition:
+    """What :func:`recognise` found on one frame.
+
+    ``candidates``, ``times`` (seconds) and ``errors`` (one line each) by method name;
+    ``results`` (only when asked for) the edges each method's candidates came from and
+    the range it used, for the miss analysis (:mod:`harness.misses`).
+    """
+
+    candidates: dict[str, Candidates]
+    times: dict[str, float]
+    errors: dict[str, str]
+    results: dict[str, tuple[EdgeResult, np.ndarray]] = field(default_factory=dict)
+
+
+def true_range(frame: Frame, cfg: PipelineConfig) -> np.ndarray:
+    """The frame's ground-truth range, holes (the sky) filled as the pipeline fills."""
+    r = frame.range.astype(np.float64)
+    return plugins.fill(r, np.isfinite(r), cfg.fill)
+
+
+def true_edges(frame: Frame) -> EdgeResult:
+    """The frame's ground-truth edges (occluding contours and albedo edges) with the
+    image's normalised gradient at sigma 1 for their directions and strengths."""
+    g = gaussian_gradient(frame.left, 1.0)
+    magnitude = np.sqrt(g.x * g.x + g.y * g.y)
+    return EdgeResult(np.ascontiguousarray(frame.edges, dtype=bool), magnitude, g.x, g.y,
+                      1.0, 0.0, 0.0)
+
+
 def recognise(frame: Frame, methods: tuple[Method, ...], cfg: PipelineConfig,
-              range_m: np.ndarray) -> tuple[dict[str, Candidates], dict[str, float],
-                                            dict[str, str]]:
+              range_m: np.ndarray, *, keep_results: bool = False) -> Recognition:
     """Candidates of every method on one frame, the time each took, and the methods that
-    failed (name -> one-line error); a failing method does not stop the others."""
+    failed (name -> one-line error); a failing method does not stop the others. Methods
+    with ``range = "truth"`` get the ground-truth range instead of ``range_m``; an
+    ``edges = "truth"`` method, the frame's true edges."""
     fx = frame.rig["fx"]
     out: dict[str, Candidates] = {}
     times: dict[str, float] = {}
     errors: dict[str, str] = {}
+    results: dict[str, tuple[EdgeResult, np.ndarray]] = {}
+    truth: list[np.ndarray] = []  # computed once, when some method asks for it
     for m in methods:
         if m.union:
             continue
@@ -546,9 +595,13 @@ def recognise(frame: Frame, methods: tuple[Method, ...], cfg: PipelineConfig,
                               "ordnance from; use them in edge experiments")
             continue
         t = time.perf_counter()
+        if m.range == "truth" and not truth:
+            truth.append(true_range(frame, cfg))
+        r = truth[0] if m.range == "truth" else range_m
         try:
-            res = run_method(m, cfg, frame.left, range_m, fx, need_gradients=True)
-            out[m.name] = find_ordnance(res.edges, res.orientation, range_m, fx,
+            res = true_edges(frame) if m.edges else run_method(m, cfg, frame.left, r, fx,
+                                                               need_gradients=True)
+            out[m.name] = find_ordnance(res.edges, res.orientation, r, fx,
                                         magnitude=res.magnitude, cues=cfg.cues)
         except MethodError as exc:
             errors[m.name] = str(exc)
@@ -558,6 +611,8 @@ def recognise(frame: Frame, methods: tuple[Method, ...], cfg: PipelineConfig,
                               f"{exc}".splitlines()[0])
             continue
         times[m.name] = time.perf_counter() - t
+        if keep_results:
+            results[m.name] = (res, r)
     for m in methods:
         if m.union:
             missing = [n for n in m.union if n not in out]
@@ -568,4 +623,4 @@ def recognise(frame: Frame, methods: tuple[Method, ...], cfg: PipelineConfig,
             out[m.name] = merge_duplicates(Candidates.concatenate([out[n] for n in m.union]),
                                            cfg.cues)
             times[m.name] = time.perf_counter() - t
-    return out, times, errors
+    return Recognition(out, times, errors, results)

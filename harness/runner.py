@@ -52,9 +52,12 @@ TABLES = {"results.csv": "rows", "outcomes.csv": "outcomes",
 #: Columns of the per-item tables, for the header of an empty one.
 COLUMNS = {"outcomes.csv": ["seed", "experiment", "scene", "scene_hash", "frame_seed",
                             "clutter", "method", "object_id", "range_m", "yaw_deg", "los_angle_deg",
-                            "object_pixels", "hit", "candidate", "crop_box"],
+                            "object_pixels", "hit", "candidate", "hit_score",
+                            "outline_coverage", "miss_cause", "truth_range_hit", "end_on",
+                            "crop_box"],
            "false_positives.csv": ["seed", "experiment", "scene", "scene_hash", "frame_seed",
-                                   "clutter", "method", "candidate", "x", "y", "range_m"]}
+                                   "clutter", "method", "candidate", "x", "y", "range_m",
+                                   "score"]}
 #: The header of a recognition run's ``results.csv`` when no frame finished.
 RESULT_HEADER = ["seed", "experiment", "scene", "scene_hash", "frame_seed", "clutter",
                  "method", "sigma", "objects", "candidates", "true_positives",

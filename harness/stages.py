@@ -142,7 +142,7 @@ def _stages() -> Iterator[tuple[str, Callable[[dict], dict]]]:
     from harness.config import load_experiment
 
     for m in load_experiment(EXPERIMENT, seed=0).methods:
-        if not m.union:
+        if not (m.union or m.edges or m.range):  # the detectors (not pools or oracles)
             yield f"method {m.name}", method_stage(m.name)
 
     def corners(state: dict) -> dict:

@@ -26,6 +26,7 @@ import cv2
 import numpy as np
 
 from harness.config import Experiment
+from harness.misses import analyse
 from harness.pipeline import (
     MethodError,
     frame_range,
@@ -129,7 +130,8 @@ def recognition_task(job: TaskJob) -> dict:
                                  cache_root=job.cache_root)
     facts = {**facts, "time_range_s": time.perf_counter() - t0,
              **scale_facts(frame, exp.pipeline, range_m, bands=exp.evaluation.range_bands)}
-    cands, times, errors = recognise(frame, exp.methods, exp.pipeline, range_m)
+    found = recognise(frame, exp.methods, exp.pipeline, range_m, keep_results=True)
+    cands, times, errors = found.candidates, found.times, found.errors
     fx = frame.rig["fx"]
     targets = [r for r in frame.records if r["kind"] == "ordnance"]
     truth_range = np.nan_to_num(frame.range, nan=np.inf)
@@ -138,15 +140,21 @@ def recognition_task(job: TaskJob) -> dict:
     crops = {r["id"]: object_crop(frame, r) for r in targets}
     for rid, (_box, png) in crops.items():
         figures[f"crops/{base['scene_hash']}-{job.seed}-{rid}.png"] = png
+    scores = {m.name: score_frame(cands[m.name], frame.instance, frame.records, fx)
+              for m in exp.methods if m.name in cands}
+    hits = {name: dict(zip(s.object_ids, s.matched, strict=True))
+            for name, s in scores.items()}
+    why = analyse(frame, exp.methods, exp.pipeline, found.results, cands, hits)
     for m in exp.methods:
         if m.name not in cands:
             continue
         c = cands[m.name]
-        s = score_frame(c, frame.instance, frame.records, fx)
+        s = scores[m.name]
         rows.append({
             **base, "method": m.name,
             "sigma": str(m.sigma) if m.sigma is not None else (
-                "+".join(m.union) or m.detector or m.baseline),
+                "+".join(m.union) or m.detector or m.baseline or f"{m.edges} edges"),
+            "range_used": m.range or exp.pipeline.range_source,
             "objects": len(targets),
             "range_m": targets[0]["range_m"] if targets else float("nan"),
             "yaw_deg": targets[0]["yaw_deg"] if targets else float("nan"),
@@ -156,20 +164,26 @@ def recognition_task(job: TaskJob) -> dict:
             "false_negatives": s.false_negatives, "false_positives": s.false_positives,
             "time_method_s": times[m.name], "time_frame_s": t_frame, **facts,
         })
-        for rec, hits in zip(targets, s.matches, strict=True):
-            idx = np.flatnonzero(hits)
+        for rec, matches in zip(targets, s.matches, strict=True):
+            idx = np.flatnonzero(matches)
+            # The best score among the candidates on it: a cut-off of the candidates'
+            # scores above it misses the object (the free-response curve, reports.froc).
+            hit_score = float(c.score[idx].max()) if idx.size else float("nan")
             outcomes.append({**base, "method": m.name, "object_id": rec["id"],
                              "range_m": rec["range_m"], "yaw_deg": rec["yaw_deg"],
                              "los_angle_deg": los_angle(rec["yaw_deg"]),
                              "object_pixels": rec["pixels"], "hit": bool(idx.size),
                              "candidate": int(idx[0]) if idx.size else -1,
+                             "hit_score": hit_score,
+                             **why.get(m.name, {}).get(rec["id"], {}),
                              "crop_box": json.dumps(crops[rec["id"]][0])})
         h, w = truth_range.shape
         for i in np.flatnonzero(~s.correct):
             x, y = (float(v) for v in c.centre[i])
             r = truth_range[min(max(round(y), 0), h - 1), min(max(round(x), 0), w - 1)]
             fps.append({**base, "method": m.name, "candidate": int(i), "x": round(x, 2),
-                        "y": round(y, 2), "range_m": float(r) if np.isfinite(r) else None})
+                        "y": round(y, 2), "range_m": float(r) if np.isfinite(r) else None,
+                        "score": float(c.score[i])})
         records[m.name] = {"candidates": c.to_records(), "correct": s.correct.tolist()}
     if job.artefacts:
         figures[f"frames/{base['scene_hash']}.png"] = encode_png(_display(frame.left))
@@ -442,7 +456,7 @@ def holes_task(job: TaskJob) -> dict:
             if has_edges:
                 row["edge_f"] = precision_recall(res.edges, frame.edges, ev.tolerance_px)["f"]
             if has_targets and fill != "none":
-                cands, _t, _e = recognise(frame, (variable,), cfg, r)
+                cands = recognise(frame, (variable,), cfg, r).candidates
                 s = score_frame(cands[variable.name], frame.instance, frame.records, fx)
                 row["false_negatives"] = s.false_negatives
                 row["false_positives"] = s.false_positives

@@ -14,15 +14,26 @@ What is searched (a grid file, :func:`load_grid`)::
 A missing key keeps the experiment's value. The threshold rules are every high rule
 (quantiles first, then absolute values, in file order) with every ``low_ratio``.
 
-**One criterion for every method**: ``c = false negatives + false positives`` summed over
-all frames of the given seeds; ties go to fewer false negatives, then to the earlier grid
-point (file order). **The same budget for every method**: for each cue point, each
-``sigma`` method (every constant scale, ``variable``, ``lindeberg``) gets the best threshold
-rule of the whole grid; ``variable`` also gets the best ``size_fraction`` (the others take
-the one it chose: with ``bank = "cover"`` the bank, and so ``lindeberg``, follow it). The
-cue point is the one whose summed criterion over the methods is least. Pooled methods
-(``union``, the paper's "all") are not tuned: they pool their members' tuned outputs.
-Plug-in detectors take their own thresholds: they get the cue search only.
+**One criterion for every method, at one false-positive budget**: each method's point is
+the one with the fewest false negatives, summed over all frames of the given seeds, among
+those whose false positives are within ``fp_budget`` per frame (the grid file's; 0.6 by
+default, the middle of the paper's 0.3-0.9); ties go to fewer false positives, then to the
+earlier grid point (file order). A method with no point within the budget takes its
+fewest false positives, flagged. For each cue point, each ``sigma`` method (every constant
+scale, ``variable``, ``lindeberg``) gets its best threshold rule of the whole grid;
+``variable`` also gets the best ``size_fraction`` (the others take the one it chose: with
+``bank = "cover"`` the bank, and so ``lindeberg``, follow it). The cue point is the one
+with the fewest summed misses over the methods. Pooled methods (``union``, the paper's
+"all") are not tuned: they pool their members' tuned outputs. Plug-in detectors take
+their own thresholds: they get the cue search only.
+
+**No blind choices**: reporting nothing misses every object with no false positive, so it
+is always within budget; a method whose chosen point misses every object is no better,
+and :class:`TuneFailed` says so. **No choices on an edge**: when a chosen value is the
+first or last of its list (a threshold, quantile, low ratio, ``size_fraction`` or numeric
+cue), the grid is extended by one step past it (:func:`extend_grid`) and the search run
+again, up to :data:`MAX_ROUNDS` times; only the new points are computed (``extend =
+false`` in the grid file turns this off, for a quick look).
 
 **Development seeds only**: any seed outside :data:`DEV_SEEDS` (1000-1999) is refused;
 the evaluation seeds (0-99) are never seen by tuning.
@@ -83,14 +94,17 @@ from harness.pipeline import (
 from harness.scoring import score_frame
 from rangescale._validate import positive
 from rangescale.edges import nonmax_suppression
-from rangescale.ordnance import Cues, find_ordnance
+from rangescale.ordnance import Cues, find_ordnance, regions_of
 from rangescale.segments import extract_segments, merge_collinear
 
 #: The development seeds, the only ones tuning may see.
 DEV_SEEDS = range(1000, 2000)
 #: The criterion, as recorded in ``choice.json``.
-CRITERION = ("false_negatives + false_positives, summed over every frame of the seeds; "
-             "ties: fewer false_negatives, then the earlier grid point")
+CRITERION = ("the fewest false_negatives, summed over every frame of the seeds, among the "
+             "points whose false_positives are within the grid's fp_budget per frame; ties: "
+             "fewer false_positives, then the earlier grid point")
+#: Most rounds of extending a grid whose choice lies on its edge.
+MAX_ROUNDS = 8
 #: Cue keys a grid may search (the tolerances of :class:`rangescale.ordnance.Cues`).
 CUE_KEYS = tuple(f.name for f in dataclasses.fields(Cues)
                  if f.name not in ("length", "diameter"))
@@ -104,6 +118,8 @@ Pos = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 class _GridFile(BaseModel):
     model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
 
+    fp_budget: Pos = 0.6
+    extend: bool = True
     size_fraction: list[Pos] | None = None
     high_quantile: list[Annotated[float, Field(gt=0, lt=1)]] | None = None
     high_threshold: list[Pos] | None = None
@@ -131,6 +147,8 @@ class Grid:
     high_threshold: tuple[float, ...] | None = None
     low_ratio: tuple[float, ...] | None = None
     cues: tuple[tuple[str, tuple], ...] = ()
+    fp_budget: float = 0.6
+    extend: bool = True
 
     def size_fractions(self, exp: Experiment) -> tuple[float, ...]:
         return self.size_fraction or (exp.pipeline.size_fraction,)
@@ -155,8 +173,9 @@ class Grid:
                 for values in itertools.product(*(v for _, v in self.cues))]
 
     def to_dict(self) -> dict:
-        out = {k: list(v) for k in ("size_fraction", "high_quantile", "high_threshold",
-                                     "low_ratio") if (v := getattr(self, k)) is not None}
+        out: dict[str, Any] = {"fp_budget": self.fp_budget, "extend": self.extend}
+        out.update({k: list(v) for k in ("size_fraction", "high_quantile", "high_threshold",
+                                          "low_ratio") if (v := getattr(self, k)) is not None})
         if self.cues:
             out["cues"] = {k: [list(x) if isinstance(x, tuple) else x for x in v]
                            for k, v in self.cues}
@@ -210,7 +229,7 @@ def load_grid(path: str | Path) -> Grid:
         return None if v is None else tuple(float(x) for x in v)
 
     return Grid(tup(model.size_fraction), tup(model.high_quantile), tup(model.high_threshold),
-                tup(model.low_ratio), tuple(cues))
+                tup(model.low_ratio), tuple(cues), float(model.fp_budget), model.extend)
 
 
 def dev_seeds(text: str) -> tuple[int, ...]:
@@ -229,7 +248,8 @@ def dev_seeds(text: str) -> tuple[int, ...]:
 @dataclass(frozen=True)
 class TuneJob:
     """One frame of a tuning run: the experiment, the frame, the cache's root, the
-    pipeline of each ``size_fraction`` of the grid, the rules and the cue points."""
+    pipeline of each ``size_fraction`` of the grid, the rules and the cue points, and the
+    counts already known for this frame (:func:`point_key` -> ``[fn, fp]``)."""
 
     experiment: Experiment
     spec: Any
@@ -237,6 +257,18 @@ class TuneJob:
     configs: tuple[tuple[float, PipelineConfig], ...]
     rules: tuple[Thresholds, ...]
     cues: tuple[Cues, ...]
+    known: Mapping[str, list[int]] = dataclasses.field(default_factory=dict)
+
+
+def _short(text: str) -> str:
+    return hashlib.sha256(text.encode()).hexdigest()[:12]
+
+
+def point_key(detector: str, rule: Thresholds | None, cues: Cues) -> str:
+    """The key of one grid point's counts on a frame: the detector call (its
+    :func:`detector_key`), the threshold rule and the cues. Points keep their counts
+    across grids, so that extending a grid computes only the new points."""
+    return f"{_short(detector)}|{rule.label() if rule else 'own'}|{_short(repr(cues))}"
 
 
 def _plain(m: Method) -> Method:
@@ -261,11 +293,12 @@ def detector_key(m: Method, cfg: PipelineConfig) -> str:
 
 
 def tune_frame(job: TuneJob) -> dict:
-    """Every method's false negatives and false positives on one frame at every grid point.
+    """The false negatives and false positives on one frame of every grid point (method,
+    ``size_fraction``, rule, cues) not in ``job.known``.
 
-    Returns ``{"scene_hash", "counts": {method: {str(size_fraction): [[[fn, fp] per cue]
-    per rule]}}, "keys": {method: {str(size_fraction): detector key}}}``; a method that
-    does not depend on ``size_fraction`` has the same key (and counts) for all of them.
+    Returns ``{"scene_hash", "points": {point_key: [fn, fp]}}`` (the new points only).
+    Each distinct detector call is filtered once, each rule re-thresholds it, each edge
+    map is cut into segments once; only the recognizer runs per cue point.
     """
     from scenes import frame_cache
 
@@ -276,41 +309,50 @@ def tune_frame(job: TuneJob) -> dict:
     base_cfg = job.configs[0][1]
     range_m, _ = frame_range(frame, base_cfg, frame_key=cache.key(job.spec),
                              cache_root=job.cache_root)
-    memo: dict[str, list] = {}
-    counts: dict[str, dict[str, list]] = {}
-    keys: dict[str, dict[str, str]] = {}
+    points: dict[str, list[int]] = {}
+    done: set[str] = set()
     for m in exp.methods:
-        if m.union:
+        if m.union or m.edges or m.range:
             continue
-        counts[m.name], keys[m.name] = {}, {}
-        for sf, cfg in job.configs:
+        for _sf, cfg in job.configs:
             key = detector_key(m, cfg)
-            if key not in memo:
-                memo[key] = _counts(m, cfg, frame, range_m, fx, job)
-            counts[m.name][repr(sf)] = memo[key]
-            keys[m.name][repr(sf)] = key
-    return {"scene_hash": job.spec.content_hash(), "counts": counts, "keys": keys}
+            if key in done:
+                continue
+            done.add(key)
+            rules = job.rules if m.sigma is not None else (None,)
+            todo = [(rule, cues) for rule in rules for cues in job.cues
+                    if point_key(key, rule, cues) not in job.known]
+            if todo:
+                points.update(_counts(m, cfg, frame, range_m, fx, key, todo))
+    return {"scene_hash": job.spec.content_hash(), "points": points}
 
 
-def _counts(m: Method, cfg: PipelineConfig, frame, range_m, fx: float, job: TuneJob) -> list:
-    """``[rule][cue] -> [fn, fp]`` of one method (one rule, its own, for a plug-in)."""
+def _counts(m: Method, cfg: PipelineConfig, frame, range_m, fx: float, key: str,
+            todo: list[tuple[Thresholds | None, Cues]]) -> dict[str, list[int]]:
+    """``point_key -> [fn, fp]`` of one detector call at the (rule, cues) points ``todo``
+    (rule ``None``: a plug-in's own)."""
     res = run_method(_plain(m), dataclasses.replace(cfg, high_threshold=None), frame.left,
                      range_m, fx, need_gradients=True)
     suppressed = nonmax_suppression(res.gx, res.gy, res.magnitude)
     orientation = res.orientation
-    rules = job.rules if m.sigma is not None else (None,)
-    out = []
-    for rule in rules:
+    out: dict[str, list[int]] = {}
+    by_rule: dict[str, list[Cues]] = {}
+    rules: dict[str, Thresholds | None] = {}
+    for rule, cues in todo:
+        label = rule.label() if rule else "own"
+        by_rule.setdefault(label, []).append(cues)
+        rules[label] = rule
+    for label, cue_list in by_rule.items():
+        rule = rules[label]
         edges = res.edges if rule is None else apply_thresholds(
             res, rule, suppressed=suppressed).edges
         seg = merge_collinear(extract_segments(edges, orientation, res.magnitude))
-        row = []
-        for cues in job.cues:
+        regions = regions_of(edges)
+        for cues in cue_list:
             cand = find_ordnance(edges, orientation, range_m, fx, magnitude=res.magnitude,
-                                 cues=cues, segments=seg)
+                                 cues=cues, segments=seg, regions=regions)
             s = score_frame(cand, frame.instance, frame.records, fx)
-            row.append([s.false_negatives, s.false_positives])
-        out.append(row)
+            out[point_key(key, rule, cues)] = [s.false_negatives, s.false_positives]
     return out
 
 
@@ -333,8 +375,8 @@ def _pipelines(exp: Experiment, fractions: Sequence[float]) -> tuple:
 
 
 def _best(options: list[tuple[int, int, Any]]) -> tuple[int, int, Any]:
-    """The option ``(criterion, fn, payload)`` with the least criterion, then the fewest
-    false negatives, then the first."""
+    """The option ``(fn, fp, payload)`` with the fewest false negatives, then the fewest
+    false positives, then the first."""
     return min(options, key=lambda o: (o[0], o[1]))
 
 
@@ -387,71 +429,97 @@ def tune(experiment: str | Path, grid_path: str | Path, *, seeds: str, out: str 
         raise ValueError("`--out` must name a folder, got an empty string")
     if out.exists() and not out.is_dir():
         raise ValueError(f"`--out` {str(out)!r} is an existing file, not a folder")
-    has_variable = any(m.sigma == "variable" for m in exp.methods)
-    fractions = grid.size_fractions(exp) if has_variable else (exp.pipeline.size_fraction,)
-    configs = _pipelines(exp, fractions)
-    rules, cue_points = grid.rules(exp), grid.cue_points(exp)
     specs = []
     for s in seed_list:
         one = dataclasses.replace(exp, seeds=(s,)).scene_specs()
         specs += one[:frames] if frames is not None else one
     root = str(Path(cache_root) if cache_root is not None else cache_dir())
-    jobs = [TuneJob(exp, spec, root, configs, tuple(rules), tuple(cue_points))
-            for spec in specs]
-    # Each finished frame is kept in OUT/frames/, keyed by everything its counts depend
-    # on, so a killed tuning run resumes and a repeated one computes nothing again.
+    # Each frame's counts are kept in OUT/frames/, point by point and keyed by the
+    # config and the code (not the grid), so that a killed run resumes, a repeated one
+    # computes nothing, and an extended grid computes only its new points.
     code = code_fingerprint()
     frame_key = hashlib.sha256(json.dumps(
-        {"schema": FRAME_SCHEMA, "config": exp.config_hash, "code": code["digest"],
-         "pipelines": [repr(c) for c in configs], "rules": [repr(r) for r in rules],
-         "cues": [repr(c) for c in cue_points]}, sort_keys=True).encode()).hexdigest()[:16]
+        {"schema": FRAME_SCHEMA, "config": exp.config_hash, "code": code["digest"]},
+        sort_keys=True).encode()).hexdigest()[:16]
     frames_dir = out / "frames"
     frames_dir.mkdir(parents=True, exist_ok=True)
     paths = [frames_dir / f"{spec.content_hash()}.json" for spec in specs]
-    results: list[dict | None] = [_read_frame(p, frame_key) for p in paths]
-    todo = [i for i, r in enumerate(results) if r is None]
+    known: list[dict] = [(_read_frame(p, frame_key) or {}).get("points", {})
+                         for p in paths]
+    # Oracles take their twin's rule (write_experiment), not one of their own.
+    tuned = [m for m in exp.methods if not m.union and not m.edges and not m.range]
+    n_objects = sum(sum(o.kind == "ordnance" for o in spec.objects) for spec in specs)
     t0 = time.perf_counter()
-    failed = []
-    gen = run_tasks(tune_frame, [jobs[i] for i in todo], workers=workers,
-                    desc=f"tune {exp.name}", quiet=quiet)
-    try:
-        for n, value, err in gen:
-            i = todo[n]
-            if err is not None:
-                failed.append(f"{specs[i].name}: {err.line()}")
-            else:
-                results[i] = value
+    ran = 0
+    history = []
+    for _ in range(MAX_ROUNDS + 1):
+        has_variable = any(m.sigma == "variable" for m in exp.methods)
+        fractions = grid.size_fractions(exp) if has_variable else (exp.pipeline.size_fraction,)
+        configs = _pipelines(exp, fractions)
+        rules, cue_points = grid.rules(exp), grid.cue_points(exp)
+        keys = {m.name: {repr(sf): detector_key(m, cfg) for sf, cfg in configs}
+                for m in tuned}
+        needed = {point_key(keys[m.name][repr(sf)], rule, cues)
+                  for m in tuned for sf, _ in configs
+                  for rule in (rules if m.sigma is not None else [None]) for cues in cue_points}
+        todo = [i for i in range(len(specs)) if not needed <= known[i].keys()]
+        jobs = [TuneJob(exp, specs[i], root, configs, tuple(rules), tuple(cue_points),
+                        known[i]) for i in todo]
+        failed = []
+        gen = run_tasks(tune_frame, jobs, workers=workers, desc=f"tune {exp.name}",
+                        quiet=quiet)
+        try:
+            for n, value, err in gen:
+                i = todo[n]
+                if err is not None:
+                    failed.append(f"{specs[i].name}: {err.line()}")
+                    continue
+                known[i] = {**known[i], **value["points"]}
                 atomic_write_text(paths[i], sealed_json({
-                    "key": frame_key, "scene": specs[i].content_hash(), "result": value}))
-    finally:
-        gen.close()
-    if failed:
-        raise TuneFailed(f"{len(failed)} of {len(jobs)} frames failed (first: {failed[0]}); "
-                         "nothing was chosen; finished frames are kept")
+                    "key": frame_key, "scene": specs[i].content_hash(),
+                    "result": {"points": known[i]}}))
+        finally:
+            gen.close()
+        ran += len(todo)
+        if failed:
+            raise TuneFailed(f"{len(failed)} of {len(specs)} frames failed (first: "
+                             f"{failed[0]}); nothing was chosen; finished frames are kept")
+        # Sum over frames: method -> size_fraction -> [rule][cue] -> (fn, fp).
+        totals = {m.name: {repr(sf): np.array([[np.sum(
+            [known[f][point_key(keys[m.name][repr(sf)], rule, cues)]
+             for f in range(len(specs))], axis=0) for cues in cue_points]
+            for rule in (rules if m.sigma is not None else [None])])
+            for sf, _ in configs} for m in tuned}
+        depends = {m.name: len(set(keys[m.name].values())) > 1 for m in tuned}
+        table, choice = _choose(exp, tuned, totals, depends, configs, rules, cue_points, grid,
+                                budget=grid.fp_budget * len(specs))
+        wider = extend_grid(grid, choice) if grid.extend else None
+        history.append({"grid": grid.to_dict(), "extended": wider[1] if wider else []})
+        if wider is None:
+            break
+        grid = wider[0]
+    else:
+        raise TuneFailed(f"the choice still lies on the grid's edge after {MAX_ROUNDS} "
+                         f"extensions ({history[-1]['extended']}); widen the grid by hand")
     wall = time.perf_counter() - t0
-
-    # Sum over frames: method -> size_fraction -> [rule][cue] -> (fn, fp).
-    tuned = [m for m in exp.methods if not m.union]
-    totals = {m.name: {repr(sf): np.sum([r["counts"][m.name][repr(sf)] for r in results],
-                                        axis=0) for sf, _ in configs} for m in tuned}
-    # Whether a method's detector call changes with size_fraction: a property of the
-    # config alone (the keys hold no frame data), so the first frame tells.
-    depends = {m.name: len({r["keys"][m.name][repr(sf)] for r in results[:1]
-                            for sf, _ in configs}) > 1 for m in tuned}
-    table, choice = _choose(exp, tuned, totals, depends, configs, rules, cue_points, grid)
 
     atomic_write_text(out / "grid.csv", pd.DataFrame(table).to_csv(index=False))
     atomic_write_text(out / "operating_points.csv",
                       operating_points(pd.DataFrame(table), len(specs)).to_csv())
+    # The counts are kept either way (grid.csv shows why); a blind choice is none.
+    _refuse_blindness(choice, n_objects, grid.fp_budget)
     record = {
         "experiment": exp.name, "experiment_source": str(experiment),
         "config_hash": exp.config_hash, "grid_file": str(grid_path), "grid": grid.to_dict(),
-        "seeds": list(seed_list), "frames": len(specs), "frames_per_seed": frames,
-        "scenes": [s.name for s in specs], "criterion": CRITERION, "choice": choice,
+        "grid_rounds": history, "seeds": list(seed_list), "frames": len(specs),
+        "objects": n_objects, "frames_per_seed": frames,
+        "scenes": [s.name for s in specs], "criterion": CRITERION,
+        "fp_budget_per_frame": grid.fp_budget, "choice": choice,
         "git_revision": code["git_revision"], "code_digest": code["digest"],
         "uncommitted_changes": code["uncommitted_changes"],
-        "timings": {"wall_s": round(wall, 3), "frames_run": len(todo),
-                    "frames_reused": len(jobs) - len(todo), "grid_rows": len(table)},
+        "timings": {"wall_s": round(wall, 3), "frames_run": ran,
+                    "frames_reused": len(specs) * len(history) - ran,
+                    "grid_rows": len(table)},
     }
     if write is not None:
         path = write_experiment(experiment, record, write, record_path=out / "choice.json")
@@ -459,6 +527,79 @@ def tune(experiment: str | Path, grid_path: str | Path, *, seeds: str, out: str 
                              "config_hash": load_experiment(path).config_hash}
     atomic_write_text(out / "choice.json", json.dumps(record, indent=1, default=str) + "\n")
     return record
+
+
+def _refuse_blindness(choice: dict, n_objects: int, fp_budget: float) -> None:
+    """A choice no better than reporting nothing (which misses every object and has no
+    false positive, so it is always within budget) is no choice: refuse it by name."""
+    blind = [name for name, v in choice["methods"].items()
+             if v["false_negatives"] >= n_objects]
+    if blind:
+        raise TuneFailed(f"method(s) {blind}: no point of the grid finds a single one of the "
+                         f"{n_objects} objects within {fp_budget:g} false positives per "
+                         "frame, so the criterion cannot tell them from reporting nothing; "
+                         "widen the grid (lower thresholds) or raise fp_budget")
+
+
+def _extend(values: tuple[float, ...], chosen: float, *, geometric: bool,
+            lo: float = 0.0, hi: float = math.inf, hi_open: bool = False,
+            ) -> tuple[float, ...] | None:
+    """``values`` with one more value past the end ``chosen`` is at (the step of the two
+    end values: their ratio when ``geometric``), or ``None`` when ``chosen`` is interior,
+    the list has fewer than two values, or the next value would leave ``(lo, hi)``
+    (``hi`` itself allowed unless ``hi_open``)."""
+    v = sorted(values)
+    if len(v) < 2 or chosen not in (v[0], v[-1]):
+        return None
+    if chosen == v[0]:
+        new = v[0] * v[0] / v[1] if geometric else v[0] - (v[1] - v[0])
+    else:
+        new = v[-1] * v[-1] / v[-2] if geometric else v[-1] + (v[-1] - v[-2])
+    new = round(new, 6)
+    if not (new > lo and (new < hi or (new == hi and not hi_open))) or new in v:
+        return None
+    return tuple(sorted((*values, new)))
+
+
+def extend_grid(grid: Grid, choice: dict) -> tuple[Grid, list[str]] | None:
+    """A wider grid when a chosen value lies on the edge of its list, and what was
+    widened; ``None`` when every choice is interior (or on a bound of its parameter).
+
+    Widened: the absolute high thresholds (geometric steps), the quantiles (into (0, 1)),
+    the low ratios (into (0, 1]), ``size_fraction`` (geometric) and the numeric cue
+    tolerances (arithmetic, positive); a pair such as ``width_tolerance`` is not.
+    """
+    changes: dict[str, Any] = {}
+    said = []
+    for name, v in choice["methods"].items():
+        rule = v["rule"]
+        for key, kw in (("high_threshold", {"geometric": True}),
+                        ("high_quantile", {"geometric": False, "hi": 1.0, "hi_open": True}),
+                        ("low_ratio", {"geometric": False, "hi": 1.0})):
+            have = changes.get(key, getattr(grid, key))
+            if key in rule and have is not None:
+                wider = _extend(have, rule[key], **kw)
+                if wider is not None:
+                    changes[key] = wider
+                    said.append(f"{key} for {name} at {rule[key]:g}")
+    if grid.size_fraction is not None:
+        wider = _extend(grid.size_fraction, choice["size_fraction"], geometric=True)
+        if wider is not None:
+            changes["size_fraction"] = wider
+            said.append(f"size_fraction at {choice['size_fraction']:g}")
+    cues = []
+    for key, values in grid.cues:
+        chosen = choice["cues"].get(key)
+        wider = None
+        if isinstance(chosen, int | float) and all(isinstance(x, int | float) for x in values):
+            hi = 90.0 if key == "angle_tolerance_deg" else math.inf
+            wider = _extend(values, chosen, geometric=False, hi=hi)
+        if wider is not None:
+            said.append(f"cues.{key} at {chosen:g}")
+        cues.append((key, wider or values))
+    if not said:
+        return None
+    return dataclasses.replace(grid, cues=tuple(cues), **changes), said
 
 
 #: False positives per frame at which :func:`operating_points` reads the grid.
@@ -513,7 +654,7 @@ class TuneFailed(RuntimeError):
 
 
 #: Version of the per-frame files in ``OUT/frames/``; others are computed again.
-FRAME_SCHEMA = 1
+FRAME_SCHEMA = 2
 
 
 def _read_frame(path: Path, key: str) -> dict | None:
@@ -538,8 +679,9 @@ def _rule_dict(rule: Thresholds | None) -> dict:
     return {**high, "low_ratio": rule.low_ratio}
 
 
-def _choose(exp, tuned, totals, depends, configs, rules, cue_points, grid):
-    """The grid table and the choice (see the module docstring for the rule)."""
+def _choose(exp, tuned, totals, depends, configs, rules, cue_points, grid, *, budget):
+    """The grid table and the choice (see the module docstring for the rule); ``budget``
+    is the false positives allowed over all the frames."""
     cue_keys = [k for k, _ in grid.cues]
     table = []
     for ci, cues in enumerate(cue_points):
@@ -557,18 +699,24 @@ def _choose(exp, tuned, totals, depends, configs, rules, cue_points, grid):
                                   **{k: None for k in ("high_quantile", "high_threshold",
                                                        "low_ratio")},
                                   **_rule_dict(rule), "false_negatives": fn,
-                                  "false_positives": fp, "criterion": fn + fp})
+                                  "false_positives": fp, "within_budget": fp <= budget})
 
-    def best_rule(name: str, sf: float, ci: int, rs) -> tuple[int, int, int]:
+    def best_rule(name: str, sf: float, ci: int, rs) -> tuple[int, int, int, bool]:
+        """The fewest misses within the budget; if no rule is within it, the fewest
+        false positives (flagged)."""
         arr = totals[name][repr(sf)]
-        return _best([(int(arr[ri][ci].sum()), int(arr[ri][ci][0]), ri)
-                      for ri in range(len(rs))])
+        counts = [(int(arr[ri][ci][0]), int(arr[ri][ci][1]), ri) for ri in range(len(rs))]
+        within = [c for c in counts if c[1] <= budget]
+        if within:
+            return (*_best(within), True)
+        fn, fp, ri = min(counts, key=lambda c: (c[1], c[0]))
+        return fn, fp, ri, False
 
     per_cue = []
     for ci in range(len(cue_points)):
         variables = [m for m in tuned if m.sigma == "variable"]
         if variables:
-            # size_fraction by the variable methods' summed criterion at their best rules.
+            # size_fraction by the variable methods' summed misses at their best rules.
             options = []
             for si, (sf, _) in enumerate(configs):
                 picks = [best_rule(m.name, sf, ci, rules) for m in variables]
@@ -579,22 +727,22 @@ def _choose(exp, tuned, totals, depends, configs, rules, cue_points, grid):
         methods = {}
         for m in tuned:
             rs = rules if m.sigma is not None else [None]
-            c, fn, ri = best_rule(m.name, sf, ci, rs)
+            fn, fp, ri, ok = best_rule(m.name, sf, ci, rs)
             methods[m.name] = {"rule": _rule_dict(rs[ri]), "rule_label": (
                 rs[ri].label() if rs[ri] else "own"), "false_negatives": fn,
-                "false_positives": c - fn, "criterion": c}
-        total = sum(v["criterion"] for v in methods.values())
+                "false_positives": fp, "within_budget": ok}
         total_fn = sum(v["false_negatives"] for v in methods.values())
-        per_cue.append((total, total_fn, {"cue_point": ci, "size_fraction": sf,
-                                          "methods": methods}))
-    total, total_fn, best = _best(per_cue)
+        total_fp = sum(v["false_positives"] for v in methods.values())
+        per_cue.append((total_fn, total_fp, {"cue_point": ci, "size_fraction": sf,
+                                             "methods": methods}))
+    total_fn, total_fp, best = _best(per_cue)
     cues = cue_points[best["cue_point"]]
     return table, {"cues": {k: list(v) if isinstance(v := getattr(cues, k), tuple) else v
                             for k in cue_keys},
                    "size_fraction": best["size_fraction"], "cue_point": best["cue_point"],
-                   "methods": best["methods"], "summed_criterion": total,
-                   "summed_false_negatives": total_fn,
-                   "summed_criterion_per_cue_point": [p[0] for p in per_cue]}
+                   "methods": best["methods"], "summed_false_negatives": total_fn,
+                   "summed_false_positives": total_fp,
+                   "summed_false_negatives_per_cue_point": [p[0] for p in per_cue]}
 
 
 # --- the tuned experiment file ------------------------------------------------------------
@@ -662,7 +810,12 @@ def write_experiment(experiment: str | Path, record: Mapping[str, Any], path: st
     for m in data["methods"]:
         for k in ("high_quantile", "high_threshold", "low_ratio"):
             m.pop(k, None)
-        m.update(choice["methods"].get(m["name"], {}).get("rule", {}))
+        name = m["name"]
+        if m.get("range") == "truth":  # an oracle: its twin's rule, on the true range
+            twin = next((t["name"] for t in data["methods"] if t.get("range") is None
+                         and t.get("sigma") == m.get("sigma") and "sigma" in m), None)
+            name = twin or name
+        m.update(choice["methods"].get(name, {}).get("rule", {}))
     seeds = record["seeds"]
     label = f"{seeds[0]}-{seeds[-1]}" if len(seeds) > 1 else str(seeds[0])
     head = (f"# Tuned by `harness tune` on development seeds {label} ({record['frames']} "

@@ -9,7 +9,10 @@ import pandas as pd
 
 from reports._io import write_atomic
 from reports.figures import detection_panels, fn_fp_bars
+from reports.froc import froc_curves, froc_png, matched_misses
+from reports.misses import miss_cause_table
 from reports.tables import (
+    RANGE_BANDS,
     angle_table,
     band_table,
     csv_safe,
@@ -92,6 +95,35 @@ def write_report(run_dir: str | Path, *, panels: list[dict] | None = None) -> Pa
     outcomes_path = run / "outcomes.csv"
     outcomes = (pd.read_csv(outcomes_path, dtype={"method": str})
                 if outcomes_path.exists() else pd.DataFrame())
+    bands_cfg = (manifest.get("evaluation") or {}).get("range_bands") or RANGE_BANDS
+    if not outcomes.empty and "miss_cause" in outcomes:
+        causes = miss_cause_table(outcomes, bands_cfg)
+        write_atomic(run / "misses.md", to_markdown(causes))
+        write_atomic(run / "misses.csv", csv_safe(causes).to_csv(index=False))
+        lines += ["## Why items were missed", "",
+                  "Per method and range band, the share of the misses each stage lost "
+                  "(harness/misses.py): `edges`, the detector left less than half the "
+                  "item's outline; `sides` / `side_length`, no two straight sides (or too "
+                  "short) on it; a pair test (`parallel`, `antiparallel`, `polarity`, "
+                  "`width`, `short`, `long`, `range`); `interior`; `merged` or "
+                  "`localisation`, a candidate was there. `end_on`: share of the misses "
+                  "within 20 degrees of the line of sight; `true_range_finds`: share the "
+                  "same method finds with the true range.", "", to_markdown(causes)]
+    fps_path = run / "false_positives.csv"
+    if not outcomes.empty and "hit_score" in outcomes and fps_path.is_file():
+        fps = pd.read_csv(fps_path, dtype={"method": str})
+        if "score" in fps:
+            curves = froc_curves(outcomes, fps, frames)
+            matched = matched_misses(curves)
+            write_atomic(run / "froc.csv", csv_safe(curves).to_csv(index=False))
+            write_atomic(run / "matched.md", to_markdown(matched))
+            write_atomic(run / "froc.png", froc_png(curves))
+            lines += ["## Misses at matched false positives", "",
+                      "Each method's candidates cut at a rising score until it has at most "
+                      "0.3, 0.6 or 0.9 false positives per frame (the paper's range): the "
+                      "misses left. The curve, from every candidate kept (the table above) "
+                      "to none, is the free-response curve below.", "",
+                      to_markdown(matched), "![free-response curves](froc.png)", ""]
     if not outcomes.empty and "los_angle_deg" in outcomes:
         angles = angle_table(outcomes)
         write_atomic(run / "angles.md", to_markdown(angles))

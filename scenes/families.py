@@ -25,6 +25,11 @@ from scenes.terrain import DEFAULT_CLUTTER, check_clutter
 TABLE1_PRESET = "small_bomb"
 #: Range interval of the Table 1 frames, metres.
 TABLE1_RANGES = (4.0, 30.0)
+#: Clutter (Golombek-Rapp ``k``) of the Table 1 scenes: barren ground, as the paper's
+#: images are, at the level calibrated on development seeds so that constant-scale rows
+#: fall in the paper's regime (``scripts/calibrate_scenes.py``, record in
+#: ``harness/tuning/scenes/``). The other families keep background terrain's 0.05.
+TABLE1_CLUTTER = 0.02
 
 
 #: Most frames one family call makes, and the largest master seed (documented bounds:
@@ -67,10 +72,10 @@ def _place(rng: np.random.Generator, rig: RigSpec, make: Callable[[float], Objec
     raise ValueError(f"cannot place {make(0.0)} inside the view")
 
 
-def _name(family: str, i: int, clutter: float) -> str:
+def _name(family: str, i: int, clutter: float, default: float = DEFAULT_CLUTTER) -> str:
     """A frame's label: ``table1/07``, or ``table1-k0.19/07`` off the default clutter, so
     that frames of a clutter sweep have distinct names (and default ones keep theirs)."""
-    tag = "" if clutter == DEFAULT_CLUTTER else f"-k{clutter:g}"
+    tag = "" if clutter == default else f"-k{clutter:g}"
     return f"{family}{tag}/{i:02d}"
 
 
@@ -80,7 +85,7 @@ def _ordnance(preset: str, range_m: float, yaw: float, bearing: float, buried: f
 
 
 def table1(count: int = 48, seed: int = 0, *, rig: RigSpec | None = None,
-           clutter: float = DEFAULT_CLUTTER) -> list[SceneSpec]:
+           clutter: float = TABLE1_CLUTTER) -> list[SceneSpec]:
     """The paper's Table 1 set: one ordnance item per frame on gravel, among rocks and
     distractors of density ``clutter`` (see :class:`scenes.spec.SceneSpec`).
 
@@ -102,7 +107,7 @@ def table1(count: int = 48, seed: int = 0, *, rig: RigSpec | None = None,
         obj = _place(frng, rig, lambda b, i=i, buried=buried: _ordnance(
             TABLE1_PRESET, float(ranges[i]), float(yaws[i]), b, buried))
         specs.append(SceneSpec("ordnance", s, rig, objects=(obj,), clutter=clutter,
-                               name=_name("table1", i, clutter)))
+                               name=_name("table1", i, clutter, TABLE1_CLUTTER)))
     return specs
 
 

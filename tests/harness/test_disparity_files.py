@@ -17,18 +17,19 @@ from rangescale import stereo_match
 from scenes import frame_cache
 from scenes.formats import MIDDLEBURY
 
+# Thresholds low enough that the frame has candidates to compare.
 METHODS = """
 [[methods]]
 name = "2.0"
 sigma = 2.0
-high_threshold = 0.08
+high_threshold = 0.03
 low_ratio = 0.5
 
 [[methods]]
 name = "variable"
 sigma = "variable"
-high_threshold = 0.08
-low_ratio = 0.3
+high_threshold = 0.03
+low_ratio = 0.5
 """
 
 
@@ -69,7 +70,9 @@ def test_our_own_matchers_files_reproduce_the_stereo_run(setup):
                            quiet=True)
     a = pd.read_csv(stereo / "results.csv", dtype={"method": str})
     b = pd.read_csv(files / "results.csv", dtype={"method": str})
-    same = [c for c in a.columns if not c.startswith("time_") and c != "experiment"]
+    # Everything but the timings, the experiment's name and the range source's name.
+    same = [c for c in a.columns if not c.startswith("time_")
+            and c not in ("experiment", "range_used")]
     assert len(a) == 2 and a["candidates"].sum() > 0
     pd.testing.assert_frame_equal(a[same], b[same])  # the range is the same, bit for bit
     oa, ob = (pd.read_csv(r / "outcomes.csv", dtype={"method": str}) for r in (stereo, files))

@@ -150,8 +150,9 @@ def test_tune_gives_plugins_the_cue_search_only(tmp_path, frame_cache_root, exam
     from harness import tune as T
 
     grid = tmp_path / "tiny.grid.toml"
-    grid.write_text("size_fraction = [0.25, 0.3]\nhigh_quantile = [0.7, 0.8]\n"
-                    "low_ratio = [0.4]\n[cues]\nangle_tolerance_deg = [12.0, 16.0]\n")
+    grid.write_text("extend = false\nsize_fraction = [0.25, 0.3]\n"
+                    "high_quantile = [0.7, 0.8]\nlow_ratio = [0.4]\n"
+                    "[cues]\nangle_tolerance_deg = [12.0, 16.0]\n")
     calls = []
     original = T.run_method
 
@@ -161,8 +162,12 @@ def test_tune_gives_plugins_the_cue_search_only(tmp_path, frame_cache_root, exam
 
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(T, "run_method", counting)
-        T.tune(str(_ci_copy(tmp_path)), grid, seeds="1000", out=tmp_path / "rec", frames=1,
-               workers=1, cache_root=frame_cache_root, quiet=True)
+        try:
+            T.tune(str(_ci_copy(tmp_path)), grid, seeds="1000", out=tmp_path / "rec",
+                   frames=1, workers=1, cache_root=frame_cache_root, quiet=True)
+        except T.TuneFailed as exc:  # a blind method (on one frame) is refused by name...
+            assert "cannot tell them from reporting nothing" in str(exc)
+    # ... and the counts are kept either way.
     # variable at two K; each plug-in once (size_fraction is not theirs to change).
     assert sorted(calls) == ["cv-canny", "degraded", "same", "variable", "variable"]
     table = pd.read_csv(tmp_path / "rec" / "grid.csv", dtype={"method": str})

@@ -13,6 +13,7 @@ import pytest
 from harness import stages
 from harness.check import check_run
 from scenes.fingerprint import code_fingerprint
+from tests.harness.test_check import _results, _write_run
 from tests.limits import SHORT_S
 
 
@@ -71,20 +72,19 @@ def test_the_cli_diffs_against_a_file(tmp_path, mine):
 
 
 def _run(path, code, fn):
-    path.mkdir(parents=True)
-    manifest = {"experiment": "toy", "kind": "recognition", "seed": 0, "frame_seeds": [1],
-                "config": {"metrics": {"false_negatives": "lower"}}, "failures": [],
-                "code": code}
-    (path / "manifest.json").write_text(json.dumps(manifest))
-    (path / "results.csv").write_text(
-        "scene,scene_hash,method,objects,false_negatives\n"
-        f"toy/00,{'0' * 16},variable,1,{fn}\n")
-    return path
+    # A one-frame run (its tables as a run writes them), with the code that made it.
+    results = _results(1, methods=("variable",)).assign(false_negatives=fn,
+                                                        false_positives=0)
+    run = _write_run(path, results, frame_seeds=(100,),
+                     metrics={"false_negatives": "lower"})
+    manifest = json.loads((run / "manifest.json").read_text())
+    (run / "manifest.json").write_text(json.dumps({**manifest, "code": code}))
+    return run
 
 
 def _baseline(path, made_with, fn=0):
     path.write_text(json.dumps({
-        "experiment": "toy", "seed": 0, "frame_seeds": [1], "frames": 1, "objects": 1,
+        "experiment": "toy", "seed": 0, "frame_seeds": [100], "frames": 1, "objects": 1,
         "failures": [], "tolerance": {"false_negatives": 0},
         "metrics": {"variable": {"false_negatives": fn}}, "made_with": made_with}))
     return path

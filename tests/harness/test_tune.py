@@ -122,9 +122,9 @@ def test_shipped_grid_loads_in_order():
     assert rules[0] == Thresholds(grid.high_quantile[0], None, grid.low_ratio[0])
     assert rules[-1] == Thresholds(None, grid.high_threshold[-1], grid.low_ratio[-1])
     points = grid.cue_points(exp)
-    assert len(points) == 9 and points[1].angle_tolerance_deg == 12.0  # last key fastest
+    assert len(points) == 6 and points[1].angle_tolerance_deg == 12.0  # last key fastest
     assert points[0].length == 1.9 and points[0].width_tolerance == (0.5, 1.5)
-    assert 0.25 in grid.size_fraction  # the shipped value is a grid point
+    assert grid.fp_budget == 0.6 and grid.extend
 
 
 @pytest.mark.parametrize("text, where", [
@@ -166,7 +166,8 @@ def test_detector_keys_share_what_size_fraction_does_not_change():
 
 # --- the search on one real frame ---------------------------------------------------------
 
-TINY = """size_fraction = [0.2, 0.25]
+TINY = """extend = false
+size_fraction = [0.2, 0.25]
 high_quantile = [0.7]
 high_threshold = [0.04]
 low_ratio = [0.4]
@@ -206,7 +207,8 @@ def test_tune_writes_every_point_and_method(tuned):
     assert set(table["method"]) == {"1.0", "2.0", "4.0", "0.8", "1.6", "3.2", "variable",
                                     "lindeberg"}
     assert len(table) == 6 * 2 * 2 + 2 * 2 * 2 * 2
-    assert (table["criterion"] == table["false_negatives"] + table["false_positives"]).all()
+    # one frame: the budget is 0.6 false positives in all
+    assert (table["within_budget"] == (table["false_positives"] <= 0.6)).all()
     assert table.loc[table["method"] == "2.0", "size_fraction"].isna().all()
     # Filtering ran once per distinct call: 6 constants, lindeberg and variable at 2 K.
     assert sorted(calls) == sorted([(n, 0.2) for n in ("1.0", "2.0", "4.0", "0.8", "1.6",
@@ -219,24 +221,71 @@ def test_tune_writes_every_point_and_method(tuned):
     assert saved["grid"] == T.load_grid(out / "tiny.grid.toml").to_dict()
 
 
-def test_the_choice_is_the_grid_minimum(tuned):
+def test_the_choice_is_the_fewest_misses_within_the_budget(tuned):
     record, out, _, _ = tuned
     table = pd.read_csv(out / "rec" / "grid.csv")
     choice = record["choice"]
+    budget = record["fp_budget_per_frame"] * record["frames"]
+
+    def best(rows):
+        within = rows[rows["false_positives"] <= budget]
+        if len(within):
+            return within.sort_values(["false_negatives", "false_positives"],
+                                      kind="stable").iloc[0]
+        return rows.sort_values(["false_positives", "false_negatives"], kind="stable").iloc[0]
+
     at = table[table["angle_tolerance_deg"] == choice["cues"]["angle_tolerance_deg"]]
     var = at[at["method"] == "variable"]
-    best_sf = min(((g["criterion"].min(), sf) for sf, g in var.groupby("size_fraction")),
-                  key=lambda t: t[0])
-    assert var[var["size_fraction"] == choice["size_fraction"]]["criterion"].min() == best_sf[0]
+    by_sf = {sf: tuple(best(g)[["false_negatives", "false_positives"]])
+             for sf, g in var.groupby("size_fraction")}
+    assert by_sf[choice["size_fraction"]] == min(by_sf.values())
     for name, pick in choice["methods"].items():
         rows = at[at["method"] == name]
         if name == "variable":
             rows = rows[rows["size_fraction"] == choice["size_fraction"]]
-        assert pick["criterion"] == rows["criterion"].min()
-        assert pick["rule_label"] in set(rows.loc[rows["criterion"] == pick["criterion"],
-                                                  "rule"])
-    per_cue = choice["summed_criterion_per_cue_point"]
-    assert choice["summed_criterion"] == min(per_cue) == per_cue[choice["cue_point"]]
+        want = best(rows)
+        assert (pick["false_negatives"], pick["false_positives"]) == (
+            want["false_negatives"], want["false_positives"])
+        assert pick["within_budget"] == bool(want["false_positives"] <= budget)
+    per_cue = choice["summed_false_negatives_per_cue_point"]
+    assert choice["summed_false_negatives"] == min(per_cue) == per_cue[choice["cue_point"]]
+
+
+def test_a_blind_choice_is_refused():
+    # Reporting nothing misses both objects within any budget: a method no better is
+    # refused by name.
+    choice = {"methods": {"2.0": {"false_negatives": 2}, "variable": {"false_negatives": 1}}}
+    with pytest.raises(T.TuneFailed, match=r"\['2.0'\].*cannot tell them from reporting"):
+        T._refuse_blindness(choice, 2, 0.6)
+    T._refuse_blindness(choice | {"methods": {"variable": {"false_negatives": 1}}}, 2, 0.6)
+
+
+def test_a_choice_on_the_grid_edge_widens_the_grid():
+    grid = T.Grid(size_fraction=(0.2, 0.25), high_quantile=(0.7, 0.8),
+                  high_threshold=(0.02, 0.04), low_ratio=(0.4, 0.5),
+                  cues=(("angle_tolerance_deg", (8.0, 12.0)),
+                        ("width_tolerance", ((0.5, 1.5), (0.6, 1.4)))))
+    choice = {"size_fraction": 0.25, "cues": {"angle_tolerance_deg": 8.0,
+                                              "width_tolerance": [0.5, 1.5]},
+              "methods": {"2.0": {"rule": {"high_threshold": 0.04, "low_ratio": 0.4}},
+                          "lindeberg": {"rule": {"high_quantile": 0.8, "low_ratio": 0.5}}}}
+    wider, said = T.extend_grid(grid, choice)
+    assert wider.high_threshold == (0.02, 0.04, 0.08)  # geometric
+    assert wider.high_quantile == (0.7, 0.8, 0.9)  # arithmetic, inside (0, 1)
+    assert wider.low_ratio == (0.3, 0.4, 0.5, 0.6)  # both edges were chosen
+    assert wider.size_fraction == (0.2, 0.25, 0.3125)
+    assert dict(wider.cues)["angle_tolerance_deg"] == (4.0, 8.0, 12.0)
+    assert dict(wider.cues)["width_tolerance"] == ((0.5, 1.5), (0.6, 1.4))  # pairs stay
+    assert len(said) == 6 and "high_threshold for 2.0 at 0.04" in said
+    # Interior choices, or a bound of the parameter, leave the grid alone.
+    inner = dataclasses.replace(grid, high_threshold=(0.02, 0.04, 0.08),
+                                size_fraction=(0.2, 0.25, 0.3), low_ratio=(0.3, 0.4, 0.5, 1.0),
+                                high_quantile=(0.7, 0.8, 0.9),
+                                cues=(("angle_tolerance_deg", (4.0, 8.0, 12.0)),))
+    calm = {"size_fraction": 0.25, "cues": {"angle_tolerance_deg": 8.0},
+            "methods": {"2.0": {"rule": {"high_threshold": 0.04, "low_ratio": 1.0}}}}
+    assert T.extend_grid(inner, calm) is None
+    assert T._extend((0.8, 0.9), 0.9, geometric=False, hi=1.0, hi_open=True) is None
 
 
 def test_tune_counts_agree_with_the_pipeline(tuned):
@@ -260,7 +309,8 @@ def test_tune_counts_agree_with_the_pipeline(tuned):
     cache = frame_cache(root)
     frame = cache.get(spec)
     r, _ = frame_range(frame, exp.pipeline, frame_key=cache.key(spec), cache_root=root)
-    cands, _t, errors = recognise(frame, exp.methods, exp.pipeline, r)
+    found = recognise(frame, exp.methods, exp.pipeline, r)
+    cands, errors = found.candidates, found.errors
     assert not errors
     table = pd.read_csv(out / "rec" / "grid.csv")
     own = table[(table["angle_tolerance_deg"] == 12.0) & (table["rule"] == "q0.7/0.4")
@@ -285,9 +335,11 @@ def test_written_experiment_loads_with_the_choice(tuned):
     assert exp.pipeline.size_fraction == choice["size_fraction"]
     assert exp.pipeline.cues.angle_tolerance_deg == choice["cues"]["angle_tolerance_deg"]
     for m in exp.methods:
-        if m.union:
+        if m.union or m.edges:
             continue
-        rule = choice["methods"][m.name]["rule"]
+        twin = "2.0" if m.name == "2.0-truerange" else (
+            "variable" if m.name == "variable-truerange" else m.name)  # oracles: the twin's
+        rule = choice["methods"][twin]["rule"]
         assert method_thresholds(m, exp.pipeline) == Thresholds(
             rule.get("high_quantile"), rule.get("high_threshold"), rule["low_ratio"])
     assert tomllib.loads(text)["methods"][3] == {"name": "all", "union": ["1.0", "2.0", "4.0"]}

@@ -253,3 +253,98 @@ def test_bad_input():
     with pytest.raises(ValueError, match="orientation"):
         extract_segments(e, np.zeros((5, 5)))
     assert len(find_ordnance(e, o, np.ones((10, 10)), 700.0, cues=CUES)) == 0
+
+
+# --- bodies seen end-on, and converging sides ---------------------------------------------
+
+def _end_on(raise_m: float | None, depth_m: float = LENGTH, r_mid: float = 9.0):
+    """A dark body seen end-on on the ground: an upright oval ``fx D / R`` wide and as
+    tall as a 1.9 m body along the line of sight appears from 1.5 m (its outline curves
+    all round: no long straight side), over ground whose
+    range grows upwards; the range across the blob runs over ``depth_m`` from its near
+    end to its far end, and past its far end the hidden ground steps the range up by
+    ``raise_m`` (``None``: flat ground throughout)."""
+    r_map = ground_range()
+    col = 360
+    (_, row), r_mid = place_on_ground(r_map, r_mid, col)
+    w = FX * DIAMETER / r_mid
+    tall = max(FX * LENGTH * HEIGHT / r_mid**2 + w, 1.6 * w)  # foreshortened, plus its end
+    img = background(seed=31)
+    mask = np.zeros(SHAPE, np.float32)
+    cv2.ellipse(mask, (col * 16, int(row * 16)), (int(w / 2 * 16), int(tall / 2 * 16)), 0.0,
+                0, 360, 1.0, -1, cv2.LINE_AA, shift=4)
+    img[:] = img * (1 - mask) + 0.25 * mask
+    if raise_m is not None:
+        top, bottom = int(row - tall / 2), int(row + tall / 2)
+        left, right = int(col - w / 2), int(col + w / 2) + 1
+        ramp = np.linspace(r_mid + depth_m / 2, r_mid - depth_m / 2, bottom - top)[:, None]
+        r_map[top:bottom, left:right] = ramp
+        r_map[top - 12:top, left - 2:right + 2] = r_mid + depth_m / 2 + raise_m
+    return img, r_map, (col, row), w
+
+
+def test_an_end_on_body_is_found_by_its_silhouette():
+    img, r_map, centre, w = _end_on(raise_m=0.18 * 10.0)
+    cand = recognise(img, r_map)
+    assert hits(cand, centre, 90.0, w).sum() == 1, (cand.centre, np.degrees(cand.axis_angle))
+    # Without the region cue its sides are too short to pair, and it is missed.
+    plain = dataclasses.replace(CUES, regions=False)
+    assert not hits(recognise(img, r_map, plain), centre, 90.0, w).any()
+
+
+@pytest.mark.parametrize(("raise_m", "depth_m", "why"), [
+    (None, LENGTH, "flat: a patch of ground, not a body standing on it"),
+    (1.8, 0.3, "0.3 m deep: a stone, not a 1.9 m body"),
+])
+def test_a_blob_that_is_not_a_body_end_on_is_not_taken(raise_m, depth_m, why):
+    img, r_map, centre, w = _end_on(raise_m, depth_m)
+    assert not hits(recognise(img, r_map), centre, 90.0, w).any(), why
+
+
+def test_sides_converging_by_perspective_pair_only_where_the_range_explains_it():
+    # The sides of a near body seen obliquely converge: from 2.5 m to 6 m away, they are
+    # fx D / R = 64 and 27 px apart at the two ends, 320 px apart: 6.6 degrees. With a
+    # 3-degree tolerance they pair with that range map, and not with a flat one.
+    img = background(seed=41)
+    r_near, r_far, x0, x1, y = 2.5, 6.0, 200.0, 520.0, 260.0
+    w0, w1 = FX * DIAMETER / r_near, FX * DIAMETER / r_far
+    quad = np.array([[x0, y - w0 / 2], [x1, y - w1 / 2], [x1, y + w1 / 2], [x0, y + w0 / 2]])
+    mask = np.zeros(SHAPE, np.float32)
+    cv2.fillConvexPoly(mask, np.rint(quad * 16).astype(np.int32), 1.0, cv2.LINE_AA, shift=4)
+    img = img * (1 - mask) + 0.25 * mask
+    ramp = np.interp(np.arange(SHAPE[1]), [x0, x1], [r_near, r_far])
+    r_map = np.tile(ramp, (SHAPE[0], 1))
+    cues = dataclasses.replace(CUES, angle_tolerance_deg=3.0, length_tolerance=1.0,
+                               regions=False)
+    r_mid = float(np.interp((x0 + x1) / 2, [x0, x1], [r_near, r_far]))
+    centre, w = ((x0 + x1) / 2, y), FX * DIAMETER / r_mid
+    assert hits(recognise(img, r_map, cues), centre, 0.0, w).any()
+    flat = np.full(SHAPE, r_mid)
+    assert not hits(recognise(img, flat, cues), centre, 0.0, w).any()
+
+
+def test_explain_miss_names_the_cue_that_lost_it():
+    from rangescale.ordnance import MISS_CAUSES, explain_miss
+
+    r_map = np.full(SHAPE, 12.0)
+    w = FX * DIAMETER / 12.0
+    for width, cause in ((2.2 * w, "width"), (w, "merged")):
+        img = background(seed=52)
+        draw_bar(img, (360, 250), 0.0, FX * LENGTH / 12.0, width)
+        res = detect_edges(img, 1.5)
+        near = np.zeros(SHAPE, bool)
+        near[int(250 - width):int(250 + width) + 1, 200:520] = True
+        got = explain_miss(res.edges, res.orientation, r_map, FX, near,
+                           magnitude=res.magnitude, cues=CUES)
+        assert got["cause"] == cause and got["cause"] in MISS_CAUSES
+        assert got["segments"] >= 2 and got["pairs"] >= 1
+    # Where there are no edges there is nothing to pair; where only texture's short
+    # pieces are, they are too short to be sides.
+    empty = np.zeros(SHAPE, bool)
+    empty[10:30, 10:30] = True
+    assert explain_miss(np.zeros(SHAPE, bool), res.orientation, r_map, FX, empty,
+                        cues=CUES)["cause"] == "sides"
+    assert explain_miss(res.edges, res.orientation, r_map, FX, empty,
+                        magnitude=res.magnitude, cues=CUES)["cause"] == "side_length"
+    with pytest.raises(ValueError, match="near"):
+        explain_miss(res.edges, res.orientation, r_map, FX, empty[:5], cues=CUES)

@@ -10,7 +10,7 @@ from scipy import integrate, stats
 
 import scenes.render as R
 from scenes import NoiseSpec, RigSpec, SceneSpec, family_specs
-from scenes.families import dotplane, ordnance, rockfield, table1
+from scenes.families import TABLE1_CLUTTER, dotplane, ordnance, rockfield, table1
 from scenes.meshes import Heightfield
 from scenes.rig import build_rig
 from scenes.terrain import (
@@ -227,7 +227,10 @@ def test_dotplane_refuses_clutter_and_is_bare():
     with pytest.raises(ValueError, match="clutter"):
         dotplane(1, 0, clutter=0.2)
     assert [s.clutter for s in dotplane(2, 0, clutter=0)] == [0.0, 0.0]
-    assert all(s.clutter == DEFAULT_CLUTTER for s in family_specs("table1", 2, seed=0))
+    # table1's scenes have their own, calibrated level; the names carry no tag at it.
+    table1_specs = family_specs("table1", 2, seed=0)
+    assert all(s.clutter == TABLE1_CLUTTER and "-k" not in s.name for s in table1_specs)
+    assert DEFAULT_CLUTTER == 0.05
     assert SceneSpec("ordnance", 0, clutter=0).content_hash() == SceneSpec(
         "ordnance", 0, clutter=0.0).content_hash()
 
