@@ -52,7 +52,13 @@ def _stages() -> Iterator[tuple[str, Callable[[dict], dict]]]:
     """``(name, fn)`` in pipeline order; ``fn(state)`` returns the stage's record and may
     leave what later stages need in ``state``."""
     import rangescale as rs
-    from rangescale.scale import _kernels, correlate_separable, hypot, laplacian_of_gaussian
+    from rangescale.scale import (
+        _kernels,
+        correlate_separable,
+        hypot,
+        laplacian_of_gaussian,
+        level_response,
+    )
 
     def filters(state: dict) -> dict:
         img = np.random.default_rng(12345).random((97, 131), dtype=np.float32)
@@ -63,6 +69,10 @@ def _stages() -> Iterator[tuple[str, Callable[[dict], dict]]]:
                 out[f"dx{sigma:g}b{border}"] = array_hash(
                     correlate_separable(img, dg, g, border))
         out["log1"] = array_hash(laplacian_of_gaussian(img, 1.0))
+        for sigma in (8.6, 17.2):  # bank levels on reduced grids of step 4 and 8
+            for border in (0, 1, 2, 4):
+                out[f"level{sigma:g}b{border}"] = array_hash(
+                    level_response(img, sigma, "dx", border))
         gx, gy = img - 0.5, img[::-1].copy() - 0.25
         out["hypot"] = array_hash(hypot(gx, np.ascontiguousarray(gy)))
         return {"hash": _digest_of(out), **out}

@@ -158,3 +158,113 @@ def hypot(gx, gy, out):  # pragma: no cover - compiled
         x = a[p]
         y = b[p]
         o[p] = np.sqrt(x * x + y * y)
+
+
+# --- reduced grids: a wide Gaussian's responses from every h-th pixel ---------------------
+
+@numba.njit(**_JIT)
+def decimate(src, g, h, a0, b0, border, column, phases, out):  # pragma: no cover - compiled
+    """``out[a, b]`` = ``src`` correlated with ``g`` along columns and rows (symmetric,
+    odd length, radius ``r``), at the pixel ``(h (a0 + a), h (b0 + b))``: every h-th
+    pixel of every h-th row of the filtered image, ``out`` (NA, NB) float32. Positions
+    outside the image read it through ``border`` as :func:`sep_filter` does.
+
+    Per output row, the column pass gives the smoothed row at every column (``column``,
+    (W,) float32 scratch); it is split into its ``h`` phases (``phases``,
+    (h, NB + 2 ceil(r / h)) float32 scratch) with the border rule, so that the row pass's
+    taps, ``h`` apart, each read a contiguous run. Each pass is :func:`sep_filter`'s
+    arithmetic: the centre tap, then ``k[r + s] (a + b)`` by FMA for ``s = 1 .. r``.
+    """
+    hh, w = src.shape
+    r = g.size // 2
+    na, nb = out.shape
+    qlo = -((r + h - 1) // h)  # floor(-r / h): the leftmost tap's offset in nodes
+    ne = nb + r // h - qlo
+    kc = g[r]
+    zero = np.zeros(w, np.float32)
+    cols = np.empty((h, ne), np.int64)
+    for e in range(h):
+        for m in range(ne):
+            cols[e, m] = _source(h * (b0 + qlo + m) + e, w, border)
+    for a in range(na):
+        y = h * (a0 + a)
+        c = _source(y, hh, border)
+        mid = src[c] if c >= 0 else zero
+        for j in range(w):
+            column[j] = kc * mid[j]
+        for s in range(1, r + 1):
+            i = _source(y + s, hh, border)
+            k = _source(y - s, hh, border)
+            below = src[i] if i >= 0 else zero
+            above = src[k] if k >= 0 else zero
+            ks = g[r + s]
+            for j in range(w):
+                column[j] = _fma(ks, below[j] + above[j], column[j])
+        for e in range(h):
+            pe = phases[e]
+            ce = cols[e]
+            for m in range(ne):
+                c = ce[m]
+                pe[m] = column[c] if c >= 0 else np.float32(0.0)
+        o = out[a]
+        centre = phases[0, -qlo:-qlo + nb]
+        for j in range(nb):
+            o[j] = kc * centre[j]
+        for s in range(1, r + 1):
+            qr = s // h
+            ql = -((s + h - 1) // h)
+            right = phases[s - h * qr, qr - qlo:qr - qlo + nb]
+            left = phases[-s - h * ql, ql - qlo:ql - qlo + nb]
+            ks = g[r + s]
+            for j in range(nb):
+                o[j] = _fma(ks, right[j] + left[j], o[j])
+
+
+@numba.njit(**_JIT)
+def upsample_columns(c, i0, j0, weights, out, acc):  # pragma: no cover - compiled
+    """``out[a, x] = sum_k weights[x % h, k] c[i0 + a, j0 + x // h + k]`` for every row
+    ``a`` of ``out`` (NA, W) and ``x < W`` (``h`` = ``weights.shape[0]``): a row of
+    spline coefficients at every h-th column evaluated at every column. The sum runs
+    from ``k = 0`` by FMA, phase by phase into ``acc`` (ceil(W / h),) float32 scratch,
+    so that the loads are contiguous."""
+    na, w = out.shape
+    h, nk = weights.shape
+    for a in range(na):
+        crow = c[i0 + a]
+        orow = out[a]
+        for p in range(h):
+            nm = (w - p + h - 1) // h
+            first = crow[j0:j0 + nm]
+            w0 = weights[p, 0]
+            for m in range(nm):
+                acc[m] = w0 * first[m]
+            for k in range(1, nk):
+                ck = crow[j0 + k:j0 + k + nm]
+                wk = weights[p, k]
+                for m in range(nm):
+                    acc[m] = _fma(wk, ck[m], acc[m])
+            for m in range(nm):
+                orow[h * m + p] = acc[m]
+
+
+@numba.njit(**_JIT)
+def upsample_rows(u, y0, node0, weights, out):  # pragma: no cover - compiled
+    """``out[y - y0] = sum_k weights[y % h, k] u[y // h - node0 + k]`` for the rows
+    ``y = y0 .. y0 + len(out) - 1``: the columns' results of :func:`upsample_columns`
+    evaluated at every row, by FMA from ``k = 0``."""
+    h, nk = weights.shape
+    w = out.shape[1]
+    for i in range(out.shape[0]):
+        y = y0 + i
+        p = y % h
+        base = y // h - node0
+        o = out[i]
+        first = u[base]
+        w0 = weights[p, 0]
+        for j in range(w):
+            o[j] = w0 * first[j]
+        for k in range(1, nk):
+            uk = u[base + k]
+            wk = weights[p, k]
+            for j in range(w):
+                o[j] = _fma(wk, uk[j], o[j])

@@ -98,7 +98,9 @@ def _logf(x):
     can differ in the last bit). Exponent and mantissa by bit operations, the polynomial
     by explicit FMAs, so that it still vectorises."""
     i = _bits(x)
-    e = np.float32((i >> 23) - 127)
+    # The exponent as a float without an integer conversion (AVX2 has none for the
+    # int64 numba widens to, which kept the loop scalar): 2**23 + e' by its bits, exactly.
+    e = _from_bits((i >> 23) | np.int32(0x4B000000)) - np.float32(8388735.0)
     m = _from_bits((i & np.int32(0x007FFFFF)) | np.int32(0x3F800000))  # in [1, 2)
     big = m > _SQRT2
     m = m * _HALF if big else m
@@ -216,6 +218,39 @@ def snap_log_index(zf, levels, need):
             k = min(max(s, _F1), top)
             d = z - k
             kk = np.int64(k)
+            bits |= (np.int64(_weight(d, -1) != _F0) << (kk - 1)) | \
+                (np.int64(_weight(d, 0) != _F0) << kk) | \
+                (np.int64(_weight(d, 1) != _F0) << (kk + 1))
+        for n in range(levels):
+            need[n, i] = (bits >> n) & 1
+
+
+@numba.njit(**_JIT)
+def clamp_log_index(sigma, lo, hi, sigma0, log_ratio, levels, clamped, zf, need):
+    """``np.clip``, :func:`log_ratio_of` and :func:`snap_log_index` in one pass, with the
+    same bits: ``clamped = min(max(sigma, lo), hi)``, ``zf`` its snapped log index and
+    ``need`` (levels, H) the rows where each level weighs on some pixel. ``sigma``
+    (H, W) float32 must be finite."""
+    h, w = sigma.shape
+    top = np.float32(levels - 2)
+    for i in range(h):
+        s = sigma[i]
+        c = clamped[i]
+        zr = zf[i]
+        for j in range(w):
+            v = min(max(s[j], lo), hi)
+            c[j] = v
+            z = _logf(v / sigma0) / log_ratio
+            r = np.rint(z)
+            zr[j] = r if np.abs(z - r) < _SNAP else z
+        bits = np.int64(0)  # the levels weighing on some pixel of the row
+        for j in range(w):
+            z = zr[j]
+            k = min(max(np.rint(z), _F1), top)
+            d = z - k
+            # k through int32: AVX2 converts floats to int32 only, and a scalar
+            # conversion to numba's int64 would keep the loop from vectorising.
+            kk = np.int64(np.int32(k))
             bits |= (np.int64(_weight(d, -1) != _F0) << (kk - 1)) | \
                 (np.int64(_weight(d, 0) != _F0) << kk) | \
                 (np.int64(_weight(d, 1) != _F0) << (kk + 1))

@@ -451,6 +451,199 @@ def hypot(gx: NDArray[np.float32], gy: NDArray[np.float32], *,
     return out
 
 
+# --- reduced grids ------------------------------------------------------------------------
+#
+# A bank level at a wide scale needs no full-resolution taps: its responses are smooth at
+# the scale of sigma, so they are computed at every h-th pixel (the grid step h = 2, 4,
+# ...) and evaluated at every pixel by a quintic B-spline. The three steps, per level:
+#
+# 1. P: the image smoothed by a Gaussian of sigma h (fine pixels) at every h-th pixel of
+#    every h-th row (:func:`rangescale._filters.decimate`); its frequencies near the
+#    coarse grid's are damped below exp(-2 pi^2) = 3e-9, so sampling aliases nothing.
+# 2. C: P correlated with the coarse kernels, a Gaussian (or its derivative) of
+#    sigma_c = sqrt(sigma^2 - h^2) / h coarse pixels, so that P's smoothing and this one
+#    compose to sigma, folded with the inverse of the sampled B-spline: C are the spline
+#    coefficients of the response, not its samples.
+# 3. the spline evaluated at every column of the needed coefficient rows, then at every
+#    needed row (:func:`rangescale._filters.upsample_columns`, ``upsample_rows``).
+#
+# The derivative's coarse kernel is scaled so that the composite kernel at the grid's
+# pixels answers a step through a pixel centre exactly as the full-grid kernel does
+# (:func:`gaussian_kernels`). Every tap is computed with ``math.fsum`` (exactly rounded,
+# order-free) from ``math.exp`` and ``math.sqrt``, never numpy's dispatched loops or BLAS,
+# so the taps are the same on every machine; the arithmetic is float32 with explicit FMAs.
+
+#: A bank level is filtered on a grid of step h = 2, 4, ... when ``sigma / h`` stays at
+#: least this (:func:`grid_step`). At 2 the coarse Gaussian (``sigma_c >= sqrt(3)``
+#: coarse pixels) and the spline's accuracy keep the responses within
+#: :data:`REDUCED_TOLERANCE` of the full-grid filter.
+REDUCED_MIN_RATIO = 2.0
+#: Bound on the difference between a level's responses on a reduced grid and on the full
+#: grid, as a fraction of the image's range times the response to a unit step (``1`` for
+#: smoothing, ``1 / (sigma sqrt(2 pi))`` for a derivative). Measured: at most 3e-4 on
+#: photographs, rendered frames and uniform noise (tests/rangescale/test_reduced.py).
+REDUCED_TOLERANCE = 1e-3
+#: The coarse kernels are cut where the taps left out sum to less than this fraction of
+#: the kernel's absolute sum.
+_TAIL = 1e-7
+
+
+def grid_step(sigma: float) -> int:
+    """The grid step a bank level at ``sigma`` is filtered on: the largest power of two
+    ``h`` with ``sigma / h >= REDUCED_MIN_RATIO``, or 1 (the full grid).
+
+    Examples
+    --------
+    >>> [grid_step(s) for s in (2.0, 3.9, 4.0, 8.6, 17.2)]
+    [1, 1, 2, 4, 8]
+    """
+    h = 1
+    while sigma >= 2 * h * REDUCED_MIN_RATIO:
+        h *= 2
+    return h
+
+
+def _bspline5(t: float) -> float:
+    """The centred quintic B-spline at ``t`` (support ``|t| < 3``)."""
+    t = abs(t)
+    return sum(c * (a - t) ** 5 for c, a in ((1.0, 3.0), (-6.0, 2.0), (15.0, 1.0))
+               if a > t) / 120.0
+
+
+@functools.lru_cache(maxsize=1)
+def _bspline5_inverse(n: int = 40) -> tuple[float, ...]:
+    """Taps ``-n .. n`` of the inverse of the sampled quintic B-spline
+    ``(1, 26, 66, 26, 1) / 120``: ``sum_k b(k) p(m - k) = [m == 0]``.
+
+    The filter's poles are ``z = (w + sqrt(w^2 - 4)) / 2`` for ``w = -13 +- sqrt(105)``
+    (the roots of ``z^2 + 26 z + 66 + 26 / z + 1 / z^2``), and its inverse is the
+    product of the two-sided geometric sequences ``z^|m| / (1 - z^2)``, times
+    ``120 z1 z2``.
+    """
+    poles = []
+    for w in (-13.0 + math.sqrt(105.0), -13.0 - math.sqrt(105.0)):
+        z = (w + math.sqrt(w * w - 4.0)) / 2.0
+        poles.append(z if abs(z) < 1 else 1.0 / z)
+    z1, z2 = poles
+    m = 2 * n
+    g1 = [z1 ** abs(k) / (1.0 - z1 * z1) for k in range(-m, m + 1)]
+    g2 = [z2 ** abs(k) / (1.0 - z2 * z2) for k in range(-m, m + 1)]
+    scale = 120.0 * z1 * z2
+    return tuple(scale * math.fsum(g1[i + m] * g2[k - i + m] for i in range(-m, m + 1)
+                                   if -m <= k - i <= m) for k in range(-n, n + 1))
+
+
+def _fold(k: list[float]) -> NDArray[np.float32]:
+    """``k`` (odd length, symmetric or antisymmetric) convolved with
+    :func:`_bspline5_inverse`, cut at :data:`_TAIL`, in float32."""
+    p = _bspline5_inverse()
+    rp, rk = len(p) // 2, len(k) // 2
+    half = [math.fsum(k[i + rk] * p[t - i + rp] for i in range(-rk, rk + 1)
+                      if -rp <= t - i <= rp) for t in range(rk + rp + 1)]
+    sign = 1.0 if k[0] == k[-1] else -1.0  # mirror exactly: an (anti)symmetric kernel
+    total = 2 * math.fsum(abs(v) for v in half[1:]) + abs(half[0])
+    cut = len(half) - 1
+    while cut > 1 and 2 * math.fsum(abs(v) for v in half[cut:]) <= _TAIL * total:
+        cut -= 1
+    taps = [sign * v for v in half[cut:0:-1]] + half[:cut + 1]
+    return np.array(taps, np.float32)
+
+
+@dataclass(frozen=True)
+class _Reduced:
+    """The kernels of one level on a reduced grid (see the comment above)."""
+
+    step: int
+    pre: NDArray[np.float32]      # the fine Gaussian of sigma = step, for P
+    smooth: NDArray[np.float32]   # coarse smoothing, spline-folded
+    deriv: NDArray[np.float32]    # coarse derivative, spline-folded, calibrated
+    weights: NDArray[np.float32]  # (step, 6): B-spline weights per phase
+
+    @property
+    def radius(self) -> int:
+        return max(self.smooth.size, self.deriv.size) // 2
+
+
+@functools.lru_cache(maxsize=64)
+def _reduced(sigma: float, h: int) -> _Reduced:
+    """The kernels of a level at ``sigma`` on the grid of step ``h``."""
+    pre, _ = _kernels(float(h))
+    sc = math.sqrt(sigma * sigma - h * h) / h
+    rc = math.ceil(6 * sc)  # the coarse Gaussian is cut past its fold's accuracy
+    e = [math.exp(-0.5 * (u / sc) * (u / sc)) for u in range(-rc, rc + 1)]
+    total = math.fsum(e)
+    gc = [v / total for v in e]
+    dgc = [u * v for u, v in zip(range(-rc, rc + 1), gc, strict=True)]
+    # At the grid's pixels the composite derivative kernel is sum_u dgc[u] pre[t - h u];
+    # its half sum over t > 0 is set to the full-grid kernel's, 1 / (sigma sqrt(2 pi)).
+    rp = pre.size // 2
+    half = math.fsum(d * float(p) for u, d in zip(range(-rc, rc + 1), dgc, strict=True)
+                     for tau, p in zip(range(-rp, rp + 1), pre.tolist(), strict=True)
+                     if h * u + tau > 0)
+    alpha = 1.0 / (sigma * math.sqrt(2 * math.pi) * half)
+    weights = np.array([[_bspline5(p / h + 2 - k) for k in range(6)] for p in range(h)],
+                       np.float32)
+    out = _Reduced(h, pre, _fold(gc), _fold([alpha * d for d in dgc]), weights)
+    for a in (out.smooth, out.deriv, out.weights):
+        a.flags.writeable = False  # shared by every caller
+    return out
+
+
+def _filter_reduced(image: NDArray[np.float32], sigma: float, kinds: tuple[str, ...],
+                    lo: int, hi: int, border: int, outs: list[NDArray[np.float32]]) -> None:
+    """The responses ``kinds`` of a bank level at ``sigma`` on the rows ``[lo, hi)``,
+    into ``outs`` (each (hi - lo, W) float32), from the reduced grid of
+    :func:`grid_step`."""
+    h = grid_step(sigma)
+    red = _reduced(sigma, h)
+    w = image.shape[1]
+    rc = red.radius
+    # Spline coefficients at the nodes a (rows) and b (columns) that the pixels need
+    # (a pixel at y reads the nodes y // h - 2 .. y // h + 3), and P with rc nodes more.
+    a0, a1 = lo // h - 2 - rc, (hi - 1) // h + 3 + rc
+    b0, b1 = -2 - rc, (w - 1) // h + 3 + rc
+    na, nb = a1 - a0 + 1, b1 - b0 + 1
+    r = red.pre.size // 2
+    phases = workspace("reduced_phases", (h, nb + r // h + (r + h - 1) // h), grow=True)
+    column = workspace("reduced_column", (w,), grow=True)
+    p = workspace("reduced_p", (na, nb), grow=True)
+    _filters.decimate(image, red.pre, h, a0, b0, border, column, phases, p)
+    c = workspace("reduced_c", (na, nb), grow=True)
+    u = workspace("reduced_u", (na - 2 * rc, w), grow=True)
+    acc = workspace("reduced_acc", ((w + h - 1) // h,), grow=True)
+    for kind, out in zip(kinds, outs, strict=True):
+        kx, ky = {"smooth": (red.smooth, red.smooth), "dx": (red.deriv, red.smooth),
+                  "dy": (red.smooth, red.deriv)}[kind]
+        # The coarse filter's border rule reaches only the rc nodes that are dropped.
+        correlate_separable(p, kx, ky, cv2.BORDER_REPLICATE, dst=c)
+        _filters.upsample_columns(c, rc, rc, red.weights, u, acc)
+        _filters.upsample_rows(u, lo, a0 + rc + 2, red.weights, out)
+
+
+def level_response(image: NDArray[np.float32], sigma: float, kind: str,
+                   border: int = cv2.BORDER_REPLICATE) -> NDArray[np.float32]:
+    """One bank level's response on the whole image, as :func:`bank_responses` computes
+    it: :func:`filter_at` where :func:`grid_step` is 1, the reduced grid above (within
+    :data:`REDUCED_TOLERANCE` of :func:`filter_at`). ``kind`` is ``"smooth"``, ``"dx"``
+    or ``"dy"``; ``image`` (H, W) float32, C-contiguous.
+
+    Examples
+    --------
+    >>> img = np.zeros((40, 40), np.float32); img[:, 20:] = 1
+    >>> r = level_response(img, 8.0, "dx")[20, 19:21] * 8.0 * np.sqrt(2 * np.pi)
+    >>> bool(np.all(np.abs(r - 1) < 0.02))
+    True
+    """
+    if kind not in _KINDS[:3]:
+        raise ValueError(f"Unknown `kind` {kind!r}; choose one of {list(_KINDS[:3])}")
+    sigma = check_sigma(sigma)
+    if grid_step(sigma) == 1:
+        return _filter_into(image, sigma, kind, border, None)
+    out = np.empty(image.shape, np.float32)
+    _filter_reduced(image, sigma, (kind,), 0, image.shape[0], border, [out])
+    return out
+
+
 def _row_runs(need: NDArray[np.bool_], gap: int) -> list[tuple[int, int]]:
     """Row ranges ``[a, b)`` covering the rows where ``need`` (H,) is true; runs at most
     ``gap`` rows apart are merged (filtering the gap costs less than a second halo)."""
@@ -465,14 +658,17 @@ def _row_runs(need: NDArray[np.bool_], gap: int) -> list[tuple[int, int]]:
 
 
 def _filter_levels(image: NDArray[np.float32], need: NDArray[np.bool_],
-                   kinds: tuple[str, ...], bank: ScaleBank, border: int,
+                   kinds: tuple[str, ...], bank: ScaleBank, border: int, *,
+                   reduced: bool = True,
                    ) -> tuple[NDArray[np.float32], NDArray[np.int64]]:
     """Each level's responses on the rows ``need`` (levels, H) asks for.
 
     Returns a ``(len(kinds), S, H, W)`` workspace stack holding the ``S`` levels needed
     somewhere, and each level's index into it (-1 if not needed). Rows a level does not
-    need are left undefined. A run of needed rows is filtered with ``radius`` rows of
-    context on each side, so its rows are bit for bit those of the whole image.
+    need are left undefined. On the full grid a run of needed rows is filtered with
+    ``radius`` rows of context on each side, so its rows are bit for bit those of the
+    whole image; a level of :func:`grid_step` above 1 comes from its reduced grid
+    (within :data:`REDUCED_TOLERANCE`) unless ``reduced`` is false.
     """
     h, w = image.shape
     used = np.flatnonzero(need.any(axis=1)).tolist()
@@ -481,6 +677,14 @@ def _filter_levels(image: NDArray[np.float32], need: NDArray[np.bool_],
     stack = workspace("bank_levels", (len(kinds), len(used), h, w))
     for s, n in enumerate(used):
         s_n = bank.sigmas[n]
+        step = grid_step(s_n) if reduced else 1
+        if step > 1:
+            # A run costs its rows and a halo of the coarse kernel's nodes.
+            gap = step * (2 * _reduced(s_n, step).radius + 14)
+            for a, b in _row_runs(need[n], gap):
+                _filter_reduced(image, s_n, kinds, a, b, border,
+                                [stack[c, s, a:b] for c in range(len(kinds))])
+            continue
         radius = _radius(s_n)
         for a, b in _row_runs(need[n], 2 * radius):
             lo, hi = max(0, a - radius), min(h, b + radius)
@@ -515,8 +719,11 @@ def bank_responses(image: NDArray[np.float32], sigma: float | NDArray[np.float32
     1. One pass over the scale map gives ``z = log_ratio(sigma / sigma0)`` (snapped to the
        bank's scales within 1e-5, so their weights are exactly one-hot) and, per level,
        the rows where its weight is non-zero.
-    2. Each level's filters (``cv2.sepFilter2D``) run on those rows only, extended by the
-       kernel's radius: the rows inside are then bit for bit those of the whole image. A
+    2. Each level's filters run on those rows only (:func:`_filter_levels`): below
+       ``2 * REDUCED_MIN_RATIO`` px on the full grid (:mod:`rangescale._filters`),
+       extended by the kernel's radius, so that the rows inside are bit for bit those of
+       the whole image; above it on a reduced grid (:func:`grid_step`; within
+       :data:`REDUCED_TOLERANCE` of the full-grid filter, :func:`level_response`). A
        scene whose far rows lie below the bank filters them at the smallest scale alone.
     3. One compiled pass (:func:`rangescale._kernels.interpolate`) computes each pixel's
        weights from ``z`` and sums ``(w_n sigma_n) F_n`` over the levels its row needs,
@@ -533,9 +740,13 @@ def bank_responses(image: NDArray[np.float32], sigma: float | NDArray[np.float32
                 plane *= np.float32(sigma)
         return list(block), sigma
     block = np.empty((n_out + 1, h, w), np.float32)
-    clamped = np.clip(np.asarray(sigma, dtype=np.float32), np.float32(bank.sigma_min),
-                      np.float32(bank.sigma_max), out=block[n_out])
-    zf, need = bank._log_index(clamped)
+    clamped = block[n_out]
+    zf = workspace("log_index", (h, w))
+    need = np.empty((bank.levels, h), bool)
+    _compiled.clamp_log_index(np.ascontiguousarray(sigma, dtype=np.float32),
+                              np.float32(bank.sigma_min), np.float32(bank.sigma_max),
+                              np.float32(bank.sigma0), np.float32(math.log(bank.ratio)),
+                              bank.levels, clamped, zf, need)
     stack, slot = _filter_levels(image, need, kinds, bank, border)
     scales = np.array(bank.sigmas if normalized else [1.0] * bank.levels, np.float32)
     _compiled.interpolate(zf, need, slot, stack, scales, block[:len(kinds)])

@@ -53,10 +53,15 @@ def test_agrees_with_skimage_canny_at_its_effective_scale(name, sigma):
 def test_step_edge_is_one_pixel_wide_at_every_scale():
     img = np.zeros((40, 60))
     img[:, 30:] = 1.0
-    for s in (1.0, 2.0, 4.0, np.full(img.shape, 3.0)):
+    for s in (1.0, 2.0, 4.0, np.full(img.shape, 2.0)):
         e = canny(img, s)
         cols = np.flatnonzero(e.any(axis=0))
         assert cols.tolist() == [29], cols
+    # Columns 29 and 30 tie exactly on the full grid (the suppression keeps the first);
+    # at sigma 3 the bank's level 4 comes from a grid of every other pixel, which is not
+    # symmetric about 29.5, and breaks the tie by 1e-5 either way.
+    cols = np.flatnonzero(canny(img, np.full(img.shape, 3.0)).any(axis=0))
+    assert cols.tolist() in ([29], [30]), cols
 
 
 def test_hysteresis_equals_scipy_labelling(rng):

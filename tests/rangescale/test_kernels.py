@@ -10,7 +10,7 @@ import pytest
 from rangescale import ScaleBank, detect_edges, gaussian_gradient, scale_from_range
 from rangescale import _kernels as K
 from rangescale.edges import _quantile, hysteresis, nonmax_suppression
-from rangescale.scale import _filter_levels, _row_runs, filter_at
+from rangescale.scale import _filter_levels, _row_runs, level_response
 
 
 @numba.njit
@@ -142,7 +142,8 @@ def test_filters_on_row_runs_are_the_whole_image_filters(camera_image):
     stack, slot = _filter_levels(img, need, ("dx", "dy"), bank, cv2.BORDER_REPLICATE)
     for n, s in enumerate(bank.sigmas):
         for c, kind in enumerate(("dx", "dy")):
-            full = filter_at(img, s, kind)
+            # sigma 4 comes from its reduced grid, whose nodes do not move with the runs.
+            full = level_response(img, s, kind)
             rows = need[n]
             np.testing.assert_array_equal(stack[c, slot[n], rows], full[rows])
 
@@ -181,5 +182,26 @@ def test_gradient_with_partly_needed_levels_equals_the_plain_formula(camera_imag
         for kind, got in (("dx", g.x), ("dy", g.y)):
             ref = np.zeros(img.shape, np.float32)
             for n, s_n in enumerate(bank.sigmas):
-                ref += (w[n] * np.float32(s_n)) * filter_at(img, s_n, kind)
+                ref += (w[n] * np.float32(s_n)) * level_response(img, s_n, kind)
             np.testing.assert_array_equal(got, ref)
+
+
+@pytest.mark.parametrize("bank", [ScaleBank(), ScaleBank(2.15, 4), ScaleBank(0.7, 6, np.sqrt(2))])
+def test_fused_clamp_and_log_index_equal_the_separate_passes(bank):
+    # One pass (clip, logarithm, snap, rows per level) with the bits of the three.
+    rng = np.random.default_rng(11)
+    sig = np.exp(rng.uniform(np.log(0.2), np.log(40.0), (60, 75))).astype(np.float32)
+    sig[:5] = np.float32(bank.sigmas[1])  # exactly at a bank scale: one-hot rows
+    sig[5:8] = np.float32(bank.sigmas[-1]) * 3  # clamped to the top
+    sig[8, :] = np.float32(bank.sigmas[1]) * np.float32(1.000001)  # snapped
+    clamped_ref = np.clip(sig, np.float32(bank.sigma_min), np.float32(bank.sigma_max))
+    zf_ref, need_ref = bank._log_index(clamped_ref)
+    clamped, zf = np.empty_like(sig), np.empty_like(sig)
+    need = np.empty((bank.levels, sig.shape[0]), bool)
+    K.clamp_log_index(sig, np.float32(bank.sigma_min), np.float32(bank.sigma_max),
+                      np.float32(bank.sigma0), np.float32(np.log(bank.ratio)), bank.levels,
+                      clamped, zf, need)
+    np.testing.assert_array_equal(clamped, clamped_ref)
+    np.testing.assert_array_equal(zf, zf_ref)
+    np.testing.assert_array_equal(need, need_ref)
+    assert not need[:, :5].all() and need.any(axis=1).all()

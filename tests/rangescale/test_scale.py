@@ -4,7 +4,7 @@ from scipy import ndimage as ndi
 
 from rangescale import ScaleBank, gaussian_gradient, scale_from_range, smooth
 from rangescale import _kernels as _compiled
-from rangescale.scale import filter_at
+from rangescale.scale import REDUCED_TOLERANCE, filter_at, grid_step, level_response
 
 
 def test_bank_scales_and_validation():
@@ -92,13 +92,20 @@ def test_interpolation_accuracy_table(camera_image):
 
 
 def test_bank_scales_are_exact(camera_image):
+    # At a bank scale the map's response is that level's alone: the constant-scale filter
+    # exactly on the full grid (1, 2), within the reduced grid's tolerance above (4).
     img = camera_image[:128, :160]
     for s in ScaleBank().sigmas:
         full = np.full(img.shape, s, np.float32)
-        np.testing.assert_array_equal(smooth(img, full), smooth(img, s))
         a, b = gaussian_gradient(img, full), gaussian_gradient(img, s)
-        np.testing.assert_array_equal(a.x, b.x)
-        np.testing.assert_array_equal(a.y, b.y)
+        pairs = ((smooth(img, full), smooth(img, s), 1.0), (a.x, b.x, 1 / np.sqrt(2 * np.pi)),
+                 (a.y, b.y, 1 / np.sqrt(2 * np.pi)))
+        for got, want, step in pairs:
+            if grid_step(s) == 1:
+                np.testing.assert_array_equal(got, want)
+            else:
+                assert not np.array_equal(got, want)
+                assert np.abs(got - want).max() <= REDUCED_TOLERANCE * step
 
 
 def test_normalised_step_response_is_scale_free():
@@ -163,7 +170,7 @@ def _reference_responses(img, sigma, bank, kind):
         w = np.zeros(img.shape, np.float32)
         for off, lw in lag.items():
             w += np.where(k + off == n, lw, np.float32(0))
-        out += (w * np.float32(s_n)) * filter_at(img, s_n, kind)
+        out += (w * np.float32(s_n)) * level_response(img, s_n, kind)
     return out
 
 
