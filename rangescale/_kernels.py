@@ -145,6 +145,63 @@ def exp_scale(k, sigma0, log_ratio, out):
         o[p] = np.float32(sigma0 * math.exp(a[p] * log_ratio))
 
 
+@numba.njit(error_model="numpy", **_JIT)
+def lindeberg_select(stack, slot, coef, sigma0, log_ratio, lo, hi, out):
+    """Lindeberg's scale per pixel from the bank's level responses, with the bits of the
+    numpy formulas it replaced (:func:`rangescale.lindeberg_scale`).
+
+    ``stack`` (2, S, H, W) float32 holds ``dx``, ``dy`` per level at ``slot[n]``;
+    ``coef[n]`` (float32) scales level ``n``'s ``gx**2 + gy**2`` into its strength
+    ``E[n]``. Per pixel: the first level of largest ``E`` (``np.argmax``), ``k`` that level
+    kept one from the ends, ``c = (E[k-1] - 2 E[k]) + E[k+1]``, and where ``c < 0`` the
+    vertex ``z = clip((E[k-1] - E[k+1]) / (2 c), -1, 1)`` (float32), else the best level's
+    offset from ``k``; then ``out = clip(float32(sigma0 exp((k + z) log_ratio)), lo, hi)``
+    with ``k + z`` in float64 and the C library's ``exp``.
+    """
+    levels = slot.size
+    h, w = out.shape
+    e = np.empty((levels, w), np.float32)
+    best = np.empty(w, np.float32)  # level indices, exact in float32: selects stay wide
+    top = np.empty(w, np.float32)
+    x = np.empty(w, np.float64)
+    two = np.float32(2.0)
+    kmax = np.float32(levels - 2)
+    for i in range(h):
+        for n in range(levels):
+            gx = stack[0, slot[n], i]
+            gy = stack[1, slot[n], i]
+            en = e[n]
+            c = coef[n]
+            for j in range(w):
+                en[j] = c * (gx[j] * gx[j] + gy[j] * gy[j])
+        e_first = e[0]
+        for j in range(w):
+            best[j] = _F0
+            top[j] = e_first[j]
+        for n in range(1, levels):
+            en = e[n]
+            fn = np.float32(n)
+            for j in range(w):
+                up = en[j] > top[j]
+                best[j] = fn if up else best[j]
+                top[j] = en[j] if up else top[j]
+        for j in range(w):
+            b = best[j]
+            k = min(max(b, _F1), kmax)
+            ik = np.int64(np.int32(k))
+            em = e[ik - 1, j]
+            e0 = e[ik, j]
+            ep = e[ik + 1, j]
+            curvature = (em - two * e0) + ep
+            concave = curvature < _F0
+            z = min(max((em - ep) / (two * curvature), -_F1), _F1)
+            x[j] = np.float64(k) + np.float64(z if concave else b - k)
+        o = out[i]
+        for j in range(w):
+            s = np.float32(sigma0 * math.exp(x[j] * log_ratio))
+            o[j] = min(max(s, lo), hi)
+
+
 # --- the scale bank ----------------------------------------------------------------------
 
 @numba.njit(inline="always")

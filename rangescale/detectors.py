@@ -21,10 +21,17 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
-from rangescale._validate import positive
+from rangescale._validate import as_image, border_code, dtype_max, positive
 from rangescale.baselines import baseline_edges
-from rangescale.edges import HIGH_QUANTILE, LOW_RATIO, EdgeResult, detect_edges
-from rangescale.lindeberg import lindeberg_scale
+from rangescale.edges import (
+    HIGH_QUANTILE,
+    LOW_RATIO,
+    EdgeResult,
+    _check_thresholds,
+    _detect,
+    detect_edges,
+)
+from rangescale.lindeberg import _select
 from rangescale.scale import ScaleBank, scale_from_range
 
 #: The paper's smoothing scale as a fraction of the sought object's diameter:
@@ -111,8 +118,17 @@ def lindeberg(image, range_m, *, fx: float, bank: ScaleBank | None = None,
     (thresholds as in :func:`variable_scale`)."""
     positive(fx, "fx")
     bank = _bank(bank)
-    return detect_edges(image, lindeberg_scale(image, bank=bank), bank=bank,
-                        **_rule(high_quantile, low_ratio, high_threshold))
+    rule = _rule(high_quantile, low_ratio, high_threshold)
+    _, high, _, high_quantile, low_ratio = _check_thresholds(
+        None, rule.get("high_threshold"), False, rule.get("high_quantile", HIGH_QUANTILE),
+        rule["low_ratio"])
+    img = as_image(image)
+    border = border_code("nearest")
+    # The scale selection and the edges use the same level responses: filtered once.
+    sigma, levels = _select(img, bank, 0.5, border)
+    return _detect(img, sigma, None, bank, border, None,
+                   None if high is None else high / dtype_max(image), False, high_quantile,
+                   low_ratio, levels=levels)
 
 
 def classical(image, range_m, *, fx: float, operator: str = "sobel",

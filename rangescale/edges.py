@@ -350,8 +350,21 @@ def detect_edges(image: ArrayLike, sigma: float | ArrayLike | ScaleMap = 1.0,
         low_threshold = None if low_threshold is None else low_threshold / scale
         high_threshold = None if high_threshold is None else high_threshold / scale
 
+    return _detect(img, sig, m, bank, border, low_threshold, high_threshold, use_quantiles,
+                   high_quantile, low_ratio)
+
+
+def _detect(img: NDArray[np.float32], sig: float | NDArray[np.float32],
+            m: NDArray[np.bool_] | None, bank: ScaleBank, border: int,
+            low_threshold: float | None, high_threshold: float | None, use_quantiles: bool,
+            high_quantile: float, low_ratio: float, *,
+            levels: tuple[NDArray[np.float32], NDArray[np.int64]] | None = None,
+            ) -> EdgeResult:
+    """:func:`detect_edges` on checked arguments (absolute thresholds already in the
+    image's [0, 1] units); ``levels``: the bank's ``dx``, ``dy`` level responses on
+    every row, when the caller has them (see :func:`rangescale.scale.bank_responses`)."""
     (gx, gy, magnitude), used = bank_responses(img, sig, ("dx", "dy"), bank, border,
-                                               normalized=True, spare=1)
+                                               normalized=True, spare=1, levels=levels)
     hypot(gx, gy, out=magnitude)
 
     if use_quantiles:

@@ -9,7 +9,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from rangescale import _kernels as _compiled
 from rangescale._validate import as_image, border_code, positive
-from rangescale.scale import ScaleBank, as_bank, filter_at
+from rangescale.scale import ScaleBank, _filter_levels, _kernels, as_bank
 
 
 def lindeberg_scale(image: ArrayLike, *, bank: ScaleBank | None = None, gamma: float = 0.5,
@@ -78,26 +78,26 @@ def lindeberg_scale(image: ArrayLike, *, bank: ScaleBank | None = None, gamma: f
         gamma = positive(gamma, "gamma", allow_zero=True, maximum=1.0)
     except ValueError:
         raise ValueError(f"`gamma` must be between 0 and 1, got {gamma!r}") from None
-    img = as_image(image)
-    border = border_code(mode)
-    strength = np.empty((bank.levels, *img.shape), np.float32)
+    sigma, _ = _select(as_image(image), bank, gamma, border_code(mode))
+    return sigma
+
+
+def _select(img: NDArray[np.float32], bank: ScaleBank, gamma: float, border: int,
+            ) -> tuple[NDArray[np.float32], tuple[NDArray[np.float32], NDArray[np.int64]]]:
+    """:func:`lindeberg_scale` on checked arguments, and the bank's ``dx``, ``dy`` level
+    responses on every row it computed them from (a workspace stack and its slots, as
+    :func:`rangescale.scale._filter_levels` returns them), for the edges that follow."""
+    need = np.ones((bank.levels, img.shape[0]), bool)
+    stack, slot = _filter_levels(img, need, ("dx", "dy"), bank, border)
+    coef = np.empty(bank.levels, np.float32)
     for n, s in enumerate(bank.sigmas):
-        # Unit-slope kernels: the measured structure is blurred, and the theory's
-        # t**gamma |grad L|**2 assumes derivatives exact on smooth signals.
-        gx, gy = filter_at(img, s, "dx_ramp", border), filter_at(img, s, "dy_ramp", border)
-        strength[n] = np.float32(s ** (2 * gamma)) * (gx * gx + gy * gy)
-    best = np.argmax(strength, axis=0)
-    k = np.clip(best, 1, bank.levels - 2)
-    take = np.take_along_axis
-    e_m = take(strength, (k - 1)[None], 0)[0]
-    e_0 = take(strength, k[None], 0)[0]
-    e_p = take(strength, (k + 1)[None], 0)[0]
-    curvature = e_m - 2 * e_0 + e_p
-    concave = curvature < 0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        z = np.where(concave, (e_m - e_p) / (2 * np.where(concave, curvature, 1)), 0.0)
-    z = np.where(concave, np.clip(z, -1.0, 1.0), best - k)
+        # Unit-slope derivatives: the measured structure is blurred, and the theory's
+        # t**gamma |grad L|**2 assumes derivatives exact on smooth signals. The bank's
+        # kernels answer a step exactly; times 1 / sum(i k[i]) they have unit slope.
+        _, dg = _kernels(s)
+        slope = math.fsum(i * float(k) for i, k in enumerate(dg.tolist(), -(dg.size // 2)))
+        coef[n] = s ** (2 * gamma) / (slope * slope)
     sigma = np.empty(img.shape, np.float32)
-    _compiled.exp_scale(np.ascontiguousarray(k + z, dtype=np.float64), bank.sigma0,
-                        math.log(bank.ratio), sigma)
-    return np.clip(sigma, np.float32(bank.sigma_min), np.float32(bank.sigma_max))
+    _compiled.lindeberg_select(stack, slot, coef, bank.sigma0, math.log(bank.ratio),
+                               np.float32(bank.sigma_min), np.float32(bank.sigma_max), sigma)
+    return sigma, (stack, slot)

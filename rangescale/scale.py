@@ -696,6 +696,7 @@ def _filter_levels(image: NDArray[np.float32], need: NDArray[np.bool_],
 def bank_responses(image: NDArray[np.float32], sigma: float | NDArray[np.float32],
                    kinds: tuple[str, ...], bank: ScaleBank, border: int, *,
                    normalized: bool = False, spare: int = 0,
+                   levels: tuple[NDArray[np.float32], NDArray[np.int64]] | None = None,
                    ) -> tuple[list[NDArray[np.float32]], NDArray[np.float32] | float]:
     """Responses of ``kinds`` at a constant or per-pixel scale.
 
@@ -708,6 +709,9 @@ def bank_responses(image: NDArray[np.float32], sigma: float | NDArray[np.float32
     interpolated and multiplied by ``sigma(x, y)`` afterwards: the two agree at bank scales,
     but ``sigma F`` varies less with scale (a step's is constant), so the parabola fits it
     better (on ``skimage.data.camera`` at ratio 2: 8.2% worst-case error against 10.8%).
+
+    ``levels``, the ``(stack, slot)`` of :func:`_filter_levels` for ``kinds`` on every
+    row, is used instead of filtering again (a caller that needed the levels itself).
 
     Returns the responses, in the order of ``kinds``, followed by ``spare`` uninitialised
     planes for the caller's own results, and the (clamped) sigma used. All are planes of
@@ -747,7 +751,7 @@ def bank_responses(image: NDArray[np.float32], sigma: float | NDArray[np.float32
                               np.float32(bank.sigma_min), np.float32(bank.sigma_max),
                               np.float32(bank.sigma0), np.float32(math.log(bank.ratio)),
                               bank.levels, clamped, zf, need)
-    stack, slot = _filter_levels(image, need, kinds, bank, border)
+    stack, slot = levels or _filter_levels(image, need, kinds, bank, border)
     scales = np.array(bank.sigmas if normalized else [1.0] * bank.levels, np.float32)
     _compiled.interpolate(zf, need, slot, stack, scales, block[:len(kinds)])
     return list(block[:n_out]), clamped

@@ -41,3 +41,20 @@ def test_both_rules_at_once_are_refused(scene, detector):
         {"diameter": 0.23} if detector is variable_scale else {})
     with pytest.raises(ValueError, match=r"high_quantile.*high_threshold"):
         detector(img, r, fx=700.0, high_quantile=0.8, high_threshold=0.05, **kw)
+
+
+@pytest.mark.parametrize("rule", [{}, {"high_threshold": 0.05, "low_ratio": 0.3}])
+@pytest.mark.parametrize("dtype", [np.float32, np.uint8])
+def test_lindeberg_filters_once_and_equals_its_two_public_steps(scene, rule, dtype):
+    # The detector shares the level responses between the scale selection and the edges;
+    # the result is that of the public functions called one after the other.
+    from rangescale import lindeberg_scale
+
+    img, r = scene
+    im = (img * 255).astype(np.uint8) if dtype == np.uint8 else img
+    bank = ScaleBank(1.5, 4)  # levels on the full grid and on reduced ones
+    res = lindeberg(im, r, fx=700.0, bank=bank, **rule)
+    direct = detect_edges(im, lindeberg_scale(im, bank=bank), bank=bank, **rule)
+    for field in ("edges", "magnitude", "gx", "gy", "sigma"):
+        np.testing.assert_array_equal(getattr(res, field), getattr(direct, field))
+    assert res.high_threshold == direct.high_threshold and res.edges.sum() > 20

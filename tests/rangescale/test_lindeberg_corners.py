@@ -1,3 +1,5 @@
+import math
+
 import numpy as np
 import pytest
 from scipy import ndimage as ndi
@@ -22,6 +24,41 @@ def test_lindeberg_map_is_inside_the_bank_and_feeds_canny(camera_image):
     assert s.shape == camera_image.shape
     assert s.min() >= bank.sigma_min and s.max() <= bank.sigma_max
     assert canny(camera_image, s, bank=bank).any()
+
+
+def _select_reference(gx, gy, coef, bank):
+    # The selection in numpy, as it was written before it was compiled.
+    strength = np.stack([np.float32(c) * (x * x + y * y) for c, x, y in zip(coef, gx, gy,
+                                                                              strict=True)])
+    best = np.argmax(strength, axis=0)
+    k = np.clip(best, 1, bank.levels - 2)
+    e_m, e_0, e_p = (np.take_along_axis(strength, (k + o)[None], 0)[0] for o in (-1, 0, 1))
+    curvature = e_m - 2 * e_0 + e_p
+    concave = curvature < 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z = np.where(concave, (e_m - e_p) / (2 * np.where(concave, curvature, 1)), 0.0)
+    z = np.where(concave, np.clip(z, -1.0, 1.0), best - k)
+    sigma = np.array([np.float32(bank.sigma0 * math.exp(v * math.log(bank.ratio)))
+                      for v in (k + z).ravel().tolist()], np.float32).reshape(k.shape)
+    return np.clip(sigma, np.float32(bank.sigma_min), np.float32(bank.sigma_max))
+
+
+@pytest.mark.parametrize("bank", [ScaleBank(), ScaleBank(2.15, 4), ScaleBank(0.8, 6, 1.5)])
+def test_compiled_selection_is_the_numpy_formula(camera_image, bank):
+    from rangescale import _kernels
+    from rangescale.scale import _filter_levels
+
+    img = camera_image[:90, :110]
+    rng = np.random.default_rng(2)
+    coef = rng.uniform(0.5, 2.0, bank.levels).astype(np.float32)
+    stack, slot = _filter_levels(img, np.ones((bank.levels, 90), bool), ("dx", "dy"), bank, 1)
+    stack[:, :, :3] = 0  # flat rows: every level ties, the first wins
+    got = np.empty(img.shape, np.float32)
+    _kernels.lindeberg_select(stack, slot, coef, bank.sigma0, math.log(bank.ratio),
+                              np.float32(bank.sigma_min), np.float32(bank.sigma_max), got)
+    want = _select_reference(stack[0, slot], stack[1, slot], coef, bank)
+    np.testing.assert_array_equal(got, want)
+    assert len(np.unique(got)) > 100  # vertices between levels, not only bank scales
 
 
 def _correlate_replicate(img: np.ndarray, kx: np.ndarray, ky: np.ndarray) -> np.ndarray:
