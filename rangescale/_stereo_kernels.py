@@ -42,6 +42,21 @@ def _column(L, Rp, c, rows, signs, n_d, vc):  # pragma: no cover - compiled
             vc[k] = _fma(sg, diff * diff, vc[k])
 
 
+@numba.njit(inline="always")
+def _step(L, Rp, c, row_in, row_out, n_d, vc):  # pragma: no cover - compiled
+    """:func:`_column` for one row in (sign +1) and one out (sign -1), in one sweep of
+    ``vc`` with the same two FMAs per slot in the same order."""
+    li = L[row_in, c]
+    lo = L[row_out, c]
+    ri = Rp[row_in, c:c + n_d]
+    ro = Rp[row_out, c:c + n_d]
+    one = np.float32(1.0)
+    for k in range(n_d):
+        a = li - ri[k]
+        b = lo - ro[k]
+        vc[k] = _fma(-one, b * b, _fma(one, a * a, vc[k]))
+
+
 @numba.njit(cache=True, nogil=True)
 def wta_rows(L, Rp, d_lo, d_hi, win, bits, i0, i1, best_l, best_r, s_minus,
              s_plus):  # pragma: no cover - compiled
@@ -83,7 +98,6 @@ def wta_rows(L, Rp, d_lo, d_hi, win, bits, i0, i1, best_l, best_r, s_minus,
     all_rows = np.empty(win, np.int64)
     plus = np.ones(win, np.float32)
     step_rows = np.empty(2, np.int64)
-    step_signs = np.array([1.0, -1.0], np.float32)
     for i in range(i0, i1):
         fresh = (i - i0) % _REFRESH == 0
         if fresh:
@@ -104,20 +118,22 @@ def wta_rows(L, Rp, d_lo, d_hi, win, bits, i0, i1, best_l, best_r, s_minus,
                     vc[:] = 0.0
                     _column(L, Rp, done, all_rows, plus, n_d, vc)
                 else:
-                    _column(L, Rp, done, step_rows, step_signs, n_d, vc)
+                    _step(L, Rp, done, step_rows[0], step_rows[1], n_d, vc)
             if x == 0:  # the window at x = 0, border replicated
                 H[:] = 0.0
                 for xx in range(-half, half + 1):
                     src = V[min(max(xx, 0), w - 1)]
                     for k in range(n_d):
                         H[k] += src[k]
+                for k in range(n_d):
+                    crow[k] = np.float32(max(H[k], 0.0))
             else:
                 add = V[min(x + half, w - 1)]
                 sub = V[max(x - half - 1, 0)]
-                for k in range(n_d):
-                    H[k] += np.float64(add[k]) - np.float64(sub[k])
-            for k in range(n_d):
-                crow[k] = np.float32(max(H[k], 0.0))
+                for k in range(n_d):  # the running sum and its float32 cost in one sweep
+                    hk = H[k] + (np.float64(add[k]) - np.float64(sub[k]))
+                    H[k] = hk
+                    crow[k] = np.float32(max(hk, 0.0))
             # Slots k < d_hi - x have d > x: no right pixel, no match.
             k0 = min(max(d_hi - x, 0), n_d)
             bl = INF_BITS | low

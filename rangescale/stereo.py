@@ -370,9 +370,12 @@ def _finish(L, R, fine, scans, noise, gain, win, d_lo, d_hi, texture_threshold,
     # textured pixel near a flat patch would go with them.
     kernel = np.ones((win, win), np.uint8)
     textured = fine.found & texture_ok
-    hi = cv2.dilate(np.where(textured, fine.best_d, d_lo - 1).astype(np.float32), kernel)
-    lo = cv2.erode(np.where(textured, fine.best_d, d_hi + 1).astype(np.float32), kernel)
-    smooth_ok = ~textured | (hi - lo <= discontinuity)
+    # Integer disparities: the morphology is exact in int16 (on half the bytes of
+    # float32) when they fit.
+    dt = np.int16 if d_hi < (1 << 15) - 1 else np.float32
+    hi = cv2.dilate(np.where(textured, fine.best_d, d_lo - 1).astype(dt), kernel)
+    lo = cv2.erode(np.where(textured, fine.best_d, d_hi + 1).astype(dt), kernel)
+    smooth_ok = ~textured | (np.subtract(hi, lo, dtype=np.int32) <= discontinuity)
     valid = fine.ok & fine.lr_ok & textured & smooth_ok & ~fine.margin
     reasons = {"margin": fine.margin, "texture": ~texture_ok,
                "lr_check": fine.found & ~fine.lr_ok, "boundary": fine.found & ~fine.ok,
@@ -453,8 +456,11 @@ def _coarse_fill(scans, L, R, win, noise, gain, texture_threshold, discontinuity
     d16 = np.where(textured, best_d, -1).astype(np.int16)
     cv2.filterSpeckles(d16, -1, _GUARD_SPECKLE, 1)
     guard = d16 >= 0
-    g_hi_src = np.where(guard, best_d, -(1 << 20)).astype(np.float32)
-    g_lo_src = np.where(guard, best_d, 1 << 20).astype(np.float32)
+    # int16 (exact, half the bytes of float32 for the morphology); the sentinels lie
+    # outside every disparity.
+    none_hi, none_lo = np.int16(-(1 << 15)), np.int16((1 << 15) - 1)
+    g_hi_src = np.where(guard, d16, none_hi)
+    g_lo_src = np.where(guard, d16, none_lo)
     for tier, cw, scan in scans.scans:
         open_h = _any2(allowed & ~valid, hh, wh)  # half-resolution pixels still to fill
         if not open_h.any():
@@ -466,16 +472,29 @@ def _coarse_fill(scans, L, R, win, noise, gain, texture_threshold, discontinuity
                                      discontinuity / 2, 2, open_h)
         ok_h = m.ok & m.lr_ok & tex & ~m.margin & (far <= _COARSE_FAR_FRACTION * n)
         # Back to full resolution: pixel (i, j) of the pair is (i // 2, j // 2) here.
-        d = _upsample2(2 * m.disp, h, w)
         ok = _upsample2(ok_h, h, w) & allowed & ~valid
-        # The guard over the coarse window's full-resolution extent.
+        rows, cols = np.flatnonzero(ok.any(axis=1)), np.flatnonzero(ok.any(axis=0))
+        if rows.size == 0:
+            continue  # nothing this tier could fill: the tests below would change nothing
+        d = _upsample2(2 * m.disp, h, w)
+        # The guard over the coarse window's full-resolution extent, on the box of the
+        # candidates (ok is False outside it), from the box and the window's reach
+        # around it: a maximum and a minimum are exact, so these are the values the
+        # whole image would give.
+        r0, r1, c0, c1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
+        e0, f0 = max(r0 - cw, 0), max(c0 - cw, 0)
+        reach = (slice(e0, min(r1 + cw, h)), slice(f0, min(c1 + cw, w)))
+        inner = (slice(r0 - e0, r1 - e0), slice(c0 - f0, c1 - f0))
         kernel = np.ones((2 * cw + 1, 2 * cw + 1), np.uint8)
-        g_hi = cv2.dilate(g_hi_src, kernel)
-        g_lo = cv2.erode(g_lo_src, kernel)
-        span_ok = g_hi - g_lo <= discontinuity + 1
+        g_hi = cv2.dilate(np.ascontiguousarray(g_hi_src[reach]), kernel)[inner]
+        g_lo = cv2.erode(np.ascontiguousarray(g_lo_src[reach]), kernel)[inner]
+        box = (slice(r0, r1), slice(c0, c1))
+        span_ok = np.subtract(g_hi, g_lo, dtype=np.int32) <= discontinuity + 1
         if span_waived is not None:
-            span_ok |= span_waived
-        ok &= (g_hi < -(1 << 19)) | (span_ok & (d >= g_lo - 1) & (d <= g_hi + 1))
+            span_ok |= span_waived[box]
+        db = d[box]
+        ok[box] &= (g_hi == none_hi) | (span_ok & (db >= g_lo - np.float32(1)) &
+                                         (db <= g_hi + np.float32(1)))
         # The full-resolution window, shifted by the coarse disparity, must match to
         # within the noise: in an occluded band the coarse winner is the fattened
         # nearer surface, consistent in both images, and only the fine window shows
@@ -580,7 +599,9 @@ def _any2(mask: NDArray[np.bool_], hh: int, wh: int) -> NDArray[np.bool_]:
     h, w = mask.shape
     padded = np.zeros((2 * hh, 2 * wh), np.bool_)
     padded[:h, :w] = mask
-    return padded.reshape(hh, 2, wh, 2).any(axis=(1, 3))
+    # Four strided views or-ed: numpy's any() over the (1, 3) axes is ten times slower.
+    return (padded[0::2, 0::2] | padded[0::2, 1::2]) | (padded[1::2, 0::2] |
+                                                       padded[1::2, 1::2])
 
 
 def _upsample2(a: NDArray, h: int, w: int) -> NDArray:
