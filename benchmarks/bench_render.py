@@ -1,7 +1,7 @@
 """Frame rendering: one 750x500 stereo frame with all ground truth (warm), per step, and
 16 table1 frames from a cold cache with 2 worker processes (start-up, rendering, saving).
 
-The peer is the GL colour+depth pass of the left view, measured inside the same frames:
+The peer is the left view's multisampled colour pass, measured inside the same frames:
 the frame's ratio to it says how many such passes' worth of time a frame costs (the two
 views need two, so 2x is the floor on this renderer). The table1 frames at the default
 clutter (thousands of rocks and the distractors, merged into two meshes) are also timed
@@ -27,7 +27,7 @@ from scenes.render import render
 #: shared two-core machine; 48 took 40-50 s alone).
 COLD_FRAMES = 16
 #: The timing key of the peer pass (see scenes.render.render's ``timings``).
-PEER = "pass: left colour+depth"
+PEER = "pass: left colour, multisampled"
 
 
 def _frame_steps(family: str, count: int) -> tuple[float, dict[str, float]]:
@@ -70,11 +70,11 @@ ROCK_CLASSES_M = (0.04, 0.08, 0.16, 0.23, 0.5, 1.0)
 def main() -> None:
     for family in ("table1", "dotplane"):
         frame, steps = _frame_steps(family, 7)
-        peer = steps[PEER]
+        peer = steps.get(PEER, steps.get("pass: left colour+depth"))  # not multisampled
         passes = sum(name.startswith("pass:") for name in steps)
         print(f"render: 750x500 {family} stereo frame with all ground truth "
               "(median of 7, after the first)")
-        print(row("GL colour+depth pass, left view (peer)", peer))
+        print(row("GL multisampled colour pass, left view (peer)", peer))
         print(row("one frame", frame, peer, f"{passes} GL passes"))
         for name, seconds in steps.items():
             print(row(f"  {name}", seconds, peer))

@@ -726,15 +726,23 @@ def _render_views(stage: _Stage, rig: VehicleRig, timings: dict | None = None, *
 
     Ground truth (depth, the instance ids in the alpha, the segmentation) always comes
     from passes without multisampling, exact at the pixel centres. With ``multisample``
-    the colour of each view is drawn once more, multisampled.
+    the colour of each view is drawn once more, multisampled; the left view's first pass
+    is then drawn flat (no lighting: its colour is not kept), which gives the depth and
+    alpha of the lit pass bit for bit (the same vertex program, no face culling) in a
+    quarter of the time (tests/scenes/test_render_steps.py holds it).
     """
     pyrender = load_pyrender()
     flags = pyrender.RenderFlags
     scene, cam = stage.scene, stage.camera
     r = _get_renderer(rig.camera.width, rig.camera.height)
-    with _timed(timings, "pass: left colour+depth"):
-        left_rgba, left_depth = r.render(scene, flags.RGBA)
-        left_rgb, left_alpha = split_alpha(r, left_rgba)
+    if multisample:
+        with _timed(timings, "pass: left depth+alpha, flat"):
+            left_rgba, left_depth = r.render(scene, flags.RGBA | flags.FLAT)
+            left_rgb, left_alpha = split_alpha(r, left_rgba)
+    else:
+        with _timed(timings, "pass: left colour+depth"):
+            left_rgba, left_depth = r.render(scene, flags.RGBA)
+            left_rgb, left_alpha = split_alpha(r, left_rgba)
     segmentation = None
     if stage.needs_segmentation:
         with _timed(timings, "pass: left segmentation"):
@@ -925,7 +933,7 @@ def render(spec: SceneSpec, *, timings: dict[str, float] | None = None) -> Frame
     spec : SceneSpec
     timings : dict, optional
         When given, receives the seconds spent in each step and each GL pass (keys such
-        as ``"place objects"``, ``"pass: left colour+depth"``), for benchmarks.
+        as ``"place objects"``, ``"pass: left colour, multisampled"``), for benchmarks.
 
     Raises
     ------

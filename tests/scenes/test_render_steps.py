@@ -253,13 +253,34 @@ def test_timings_name_every_step_and_pass():
     timings = {}
     spec = family_specs("table1", 1, seed=2)[0]
     R.render(spec, timings=timings)
-    steps = {"place objects", "build scene", "pass: left colour+depth", "ground truth"}
-    assert set(timings) == steps | {"pass: left colour, multisampled", "pass: right depth",
+    steps = {"place objects", "build scene", "ground truth"}
+    assert set(timings) == steps | {"pass: left depth+alpha, flat",
+                                    "pass: left colour, multisampled", "pass: right depth",
                                     "pass: right colour, multisampled"}
     assert all(t > 0 for t in timings.values())
     plain = {}
     R.render(dataclasses.replace(spec, render=RenderSpec(multisample=False)), timings=plain)
-    assert set(plain) == steps | {"pass: right colour+depth"}
+    assert set(plain) == steps | {"pass: left colour+depth", "pass: right colour+depth"}
+
+
+@pytest.mark.parametrize("family", ["table1", "dotplane"])
+def test_flat_pass_gives_the_lit_pass_depth_and_alpha(family):
+    # Multisampled frames take the left ground truth from a flat (unlit) pass: its depth
+    # and alpha (instance ids, or a dot plane's labels) are the lit pass's, bit for bit.
+    spec = family_specs(family, 1, seed=4)[0]
+    rig = build_rig(spec.rig)
+    relief = R._relief(spec)
+    stage = R._build_stage(spec, rig, relief, *R._place_objects(spec, rig, relief))
+    pyrender = R.load_pyrender()
+    r = R._get_renderer(rig.camera.width, rig.camera.height)
+    flags = pyrender.RenderFlags
+    lit, lit_depth = r.render(stage.scene, flags.RGBA)
+    lit_rgb, lit_alpha = R.split_alpha(r, lit)
+    flat, flat_depth = r.render(stage.scene, flags.RGBA | flags.FLAT)
+    flat_rgb, flat_alpha = R.split_alpha(r, flat)
+    np.testing.assert_array_equal(flat_depth, lit_depth)
+    np.testing.assert_array_equal(flat_alpha, lit_alpha)
+    assert len(np.unique(lit_alpha)) >= 2 and not np.array_equal(flat_rgb, lit_rgb)
 
 
 def test_multisampling_changes_colour_at_silhouettes_only():
