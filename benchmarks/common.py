@@ -46,12 +46,19 @@ def interleaved_times(fns: dict[str, Callable[[], object]], repeat: int = 9,
     return {k: float(np.median(v)) for k, v in times.items()}
 
 
-def row(name: str, seconds: float, ref: float | None = None, extra: str = "") -> str:
+def row(name: str, seconds: float, ref: float | None = None, extra: str = "", *,
+        target: float | None = None) -> str:
     """One result line: absolute time, ratio to the peer ``ref`` (seconds, measured in
-    the same run) when given, and free text. The row is also appended to
-    :data:`RESULTS`."""
+    the same run) when given, and free text. With ``target`` the row is one of the
+    issue's targets, ``seconds / ref <= target``, and says whether it is met. The row is
+    also appended to :data:`RESULTS`."""
     ratio = f"{seconds / ref:6.2f}x" if ref else "       "
-    RESULTS.append({"bench": CURRENT["bench"], "name": name.strip(), "seconds": seconds,
-                    "ref_seconds": ref, "ratio": seconds / ref if ref else None,
-                    "extra": extra.strip()})
+    record = {"bench": CURRENT["bench"], "name": name.strip(), "seconds": seconds,
+              "ref_seconds": ref, "ratio": seconds / ref if ref else None,
+              "extra": extra.strip()}
+    if target is not None:
+        met = bool(ref) and seconds / ref <= target
+        record.update(target=target, met=met)
+        extra = f"target <= {target:g}x: {'met' if met else 'NOT MET'}  {extra}"
+    RESULTS.append(record)
     return f"  {name:<44} {seconds * 1e3:9.1f} ms  {ratio}  {extra}"

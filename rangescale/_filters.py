@@ -88,6 +88,23 @@ def _line(k, sym, buf, out):
                 out[j] = _fma(kb, left[j], _fma(ka, right[j], out[j]))
 
 
+@numba.njit(inline="always")
+def _pad_row(row, cols, r, buf):
+    """``buf[p] = row[cols[p]]`` (0 where ``cols[p]`` is -1): the row with ``r`` samples
+    of border on each side; the inside is a plain copy."""
+    w = row.size
+    n = buf.size
+    for p in range(r):
+        c = cols[p]
+        buf[p] = row[c] if c >= 0 else np.float32(0.0)
+    inner = buf[r:r + w]
+    for j in range(w):
+        inner[j] = row[j]
+    for p in range(r + w, n):
+        c = cols[p]
+        buf[p] = row[c] if c >= 0 else np.float32(0.0)
+
+
 @numba.njit(**_JIT)
 def sep_filter(src, kx, sx, ky, sy, border, tmp, out):  # pragma: no cover - compiled
     """``out`` = ``src`` (H, W) correlated along rows with ``kx`` and then along columns
@@ -101,10 +118,7 @@ def sep_filter(src, kx, sx, ky, sy, border, tmp, out):  # pragma: no cover - com
     for p in range(w + 2 * rx):
         cols[p] = _source(p - rx, w, border)
     for i in range(h):
-        row = src[i]
-        for p in range(w + 2 * rx):
-            c = cols[p]
-            buf[p] = row[c] if c >= 0 else np.float32(0.0)
+        _pad_row(src[i], cols, rx, buf)
         _line(kx, sx, buf, tmp[i])
     zero = np.zeros(w, np.float32)
     kc = ky[ry]
@@ -129,6 +143,61 @@ def sep_filter(src, kx, sx, ky, sy, border, tmp, out):  # pragma: no cover - com
             else:
                 for j in range(w):
                     o[j] = _fma(kb, above[j], _fma(ka, below[j], o[j]))
+
+
+@numba.njit(**_JIT)
+def sep_gradient(src, g, dg, border, tg, tdg, gx, gy):  # pragma: no cover - compiled
+    """``gx`` = ``sep_filter(src, dg, ANTISYMMETRIC, g, SYMMETRIC)`` and ``gy`` =
+    ``sep_filter(src, g, SYMMETRIC, dg, ANTISYMMETRIC)`` in one pass of each direction,
+    bit for bit: each padded row is read once for both row kernels, each output row of
+    both in one sweep, every value by the same operations in the same order. ``g`` and
+    ``dg`` (one odd length) must be exactly symmetric and antisymmetric; ``tg``, ``tdg``
+    (H, W) float32 are scratch."""
+    h, w = src.shape
+    r = g.size // 2
+    buf = np.empty(w + 2 * r, np.float32)
+    cols = np.empty(w + 2 * r, np.int64)
+    for p in range(w + 2 * r):
+        cols[p] = _source(p - r, w, border)
+    gc = g[r]
+    dc = dg[r]
+    for i in range(h):
+        _pad_row(src[i], cols, r, buf)
+        og = tg[i]
+        od = tdg[i]
+        mid = buf[r:r + w]
+        for j in range(w):
+            og[j] = gc * mid[j]
+            od[j] = dc * mid[j]
+        for s in range(1, r + 1):
+            right = buf[r + s:r + s + w]
+            left = buf[r - s:r - s + w]
+            kg = g[r + s]
+            kd = dg[r + s]
+            for j in range(w):
+                og[j] = _fma(kg, right[j] + left[j], og[j])
+                od[j] = _fma(kd, right[j] - left[j], od[j])
+    zero = np.zeros(w, np.float32)
+    for i in range(h):
+        ox = gx[i]
+        oy = gy[i]
+        md = tdg[i]
+        mg = tg[i]
+        for j in range(w):
+            ox[j] = gc * md[j]
+            oy[j] = dc * mg[j]
+        for s in range(1, r + 1):
+            a = _source(i + s, h, border)
+            b = _source(i - s, h, border)
+            d_below = tdg[a] if a >= 0 else zero
+            d_above = tdg[b] if b >= 0 else zero
+            g_below = tg[a] if a >= 0 else zero
+            g_above = tg[b] if b >= 0 else zero
+            kg = g[r + s]
+            kd = dg[r + s]
+            for j in range(w):
+                ox[j] = _fma(kg, d_below[j] + d_above[j], ox[j])
+                oy[j] = _fma(kd, g_below[j] - g_above[j], oy[j])
 
 
 @numba.njit(**_JIT)

@@ -396,6 +396,17 @@ def _filter_into(image: NDArray[np.float32], sigma: float, kind: str, border: in
     return correlate_separable(image, kx, ky, border, dst=dst)
 
 
+def _filter_gradient(image: NDArray[np.float32], sigma: float, border: int,
+                     dst_x: NDArray[np.float32], dst_y: NDArray[np.float32]) -> None:
+    """``_filter_into(image, sigma, "dx", ...)`` and ``"dy"`` into ``dst_x``, ``dst_y``
+    in one pass of each direction (:func:`rangescale._filters.sep_gradient`: the same
+    bits)."""
+    g, dg = _kernels(sigma)
+    tg = workspace("separable_rows", image.shape, grow=True)
+    tdg = workspace("separable_rows_dg", image.shape, grow=True)
+    _filters.sep_gradient(image, g, dg, border, tg, tdg, dst_x, dst_y)
+
+
 def correlate_separable(image: NDArray[np.float32], kx: NDArray[np.float32],
                         ky: NDArray[np.float32], border: int = cv2.BORDER_REPLICATE, *,
                         dst: NDArray[np.float32] | None = None) -> NDArray[np.float32]:
@@ -688,6 +699,10 @@ def _filter_levels(image: NDArray[np.float32], need: NDArray[np.bool_],
         radius = _radius(s_n)
         for a, b in _row_runs(need[n], 2 * radius):
             lo, hi = max(0, a - radius), min(h, b + radius)
+            if kinds == ("dx", "dy"):
+                _filter_gradient(image[lo:hi], s_n, border, stack[0, s, lo:hi],
+                                 stack[1, s, lo:hi])
+                continue
             for c, kind in enumerate(kinds):
                 _filter_into(image[lo:hi], s_n, kind, border, stack[c, s, lo:hi])
     return stack, slot
@@ -738,10 +753,13 @@ def bank_responses(image: NDArray[np.float32], sigma: float | NDArray[np.float32
     if np.ndim(sigma) == 0:
         sigma = check_sigma(float(sigma))
         block = np.empty((n_out, h, w), np.float32)
-        for kind, plane in zip(kinds, block, strict=False):
-            _filter_into(image, sigma, kind, border, plane)
-            if normalized:
-                plane *= np.float32(sigma)
+        if kinds == ("dx", "dy"):
+            _filter_gradient(image, sigma, border, block[0], block[1])
+        else:
+            for kind, plane in zip(kinds, block, strict=False):
+                _filter_into(image, sigma, kind, border, plane)
+        if normalized:
+            block[:len(kinds)] *= np.float32(sigma)
         return list(block), sigma
     block = np.empty((n_out + 1, h, w), np.float32)
     clamped = block[n_out]

@@ -143,3 +143,16 @@ def test_symmetry_is_exact():
     assert F.symmetry(g) == F.SYMMETRIC and F.symmetry(dg) == F.ANTISYMMETRIC
     assert F.symmetry(np.array([1, 2, 1.0000001], np.float32)) == F.GENERAL
     assert F.symmetry(np.array([1, 2], np.float32)) == F.GENERAL  # even length
+
+
+@pytest.mark.parametrize("border", sorted(MODES))
+@pytest.mark.parametrize("shape", [(1, 3), (7, 9), (41, 57)])
+@pytest.mark.parametrize("sigma", [0.3, 1.0, 2.15])
+def test_gradient_pass_is_the_two_separable_filters(rng, border, shape, sigma):
+    # One pass for dx and dy together: the bits of the two separable calls.
+    x = rng.random(shape, dtype=np.float32)
+    g, dg = _kernels(sigma)
+    tg, tdg, gx, gy = (np.empty(shape, np.float32) for _ in range(4))
+    F.sep_gradient(x, g, dg, border, tg, tdg, gx, gy)
+    np.testing.assert_array_equal(gx, correlate_separable(x, dg, g, border))
+    np.testing.assert_array_equal(gy, correlate_separable(x, g, dg, border))
