@@ -544,9 +544,10 @@ def _bspline5_inverse(n: int = 40) -> tuple[float, ...]:
                                    if -m <= k - i <= m) for k in range(-n, n + 1))
 
 
-def _fold(k: list[float]) -> NDArray[np.float32]:
+def _fold(k: list[float]) -> tuple[list[float], float, int]:
     """``k`` (odd length, symmetric or antisymmetric) convolved with
-    :func:`_bspline5_inverse`, cut at :data:`_TAIL`, in float32."""
+    :func:`_bspline5_inverse`: the taps at offsets ``0, 1, ...``, the sign that mirrors
+    them, and the radius past which they sum to less than :data:`_TAIL` of the whole."""
     p = _bspline5_inverse()
     rp, rk = len(p) // 2, len(k) // 2
     half = [math.fsum(k[i + rk] * p[t - i + rp] for i in range(-rk, rk + 1)
@@ -556,8 +557,12 @@ def _fold(k: list[float]) -> NDArray[np.float32]:
     cut = len(half) - 1
     while cut > 1 and 2 * math.fsum(abs(v) for v in half[cut:]) <= _TAIL * total:
         cut -= 1
-    taps = [sign * v for v in half[cut:0:-1]] + half[:cut + 1]
-    return np.array(taps, np.float32)
+    return half, sign, cut
+
+
+def _taps(half: list[float], sign: float, radius: int) -> NDArray[np.float32]:
+    """The float32 kernel of :func:`_fold`'s taps out to ``radius``."""
+    return np.array([sign * v for v in half[radius:0:-1]] + half[:radius + 1], np.float32)
 
 
 @dataclass(frozen=True)
@@ -594,7 +599,11 @@ def _reduced(sigma: float, h: int) -> _Reduced:
     alpha = 1.0 / (sigma * math.sqrt(2 * math.pi) * half)
     weights = np.array([[_bspline5(p / h + 2 - k) for k in range(6)] for p in range(h)],
                        np.float32)
-    out = _Reduced(h, pre, _fold(gc), _fold([alpha * d for d in dgc]), weights)
+    folded = _fold(gc), _fold([alpha * d for d in dgc])
+    # One radius for both, so that the gradient's two coarse kernels share one pass.
+    radius = max(cut for _, _, cut in folded)
+    (gh, gs, _), (dh, ds, _) = folded
+    out = _Reduced(h, pre, _taps(gh, gs, radius), _taps(dh, ds, radius), weights)
     for a in (out.smooth, out.deriv, out.weights):
         a.flags.writeable = False  # shared by every caller
     return out
@@ -622,12 +631,23 @@ def _filter_reduced(image: NDArray[np.float32], sigma: float, kinds: tuple[str, 
     c = workspace("reduced_c", (na, nb), grow=True)
     u = workspace("reduced_u", (na - 2 * rc, w), grow=True)
     acc = workspace("reduced_acc", ((w + h - 1) // h,), grow=True)
-    for kind, out in zip(kinds, outs, strict=True):
-        kx, ky = {"smooth": (red.smooth, red.smooth), "dx": (red.deriv, red.smooth),
-                  "dy": (red.smooth, red.deriv)}[kind]
-        # The coarse filter's border rule reaches only the rc nodes that are dropped.
-        correlate_separable(p, kx, ky, cv2.BORDER_REPLICATE, dst=c)
-        _filters.upsample_columns(c, rc, rc, red.weights, u, acc)
+    # The coarse filter's border rule reaches only the rc nodes that are dropped.
+    if kinds == ("dx", "dy"):
+        c2 = workspace("reduced_c2", (na, nb), grow=True)
+        tg = workspace("reduced_tg", (na, nb), grow=True)
+        tdg = workspace("reduced_tdg", (na, nb), grow=True)
+        _filters.sep_gradient(p, red.smooth, red.deriv, cv2.BORDER_REPLICATE, tg, tdg, c, c2)
+        coefficients = (c, c2)
+    else:
+        coefficients = []
+        for n, kind in enumerate(kinds):
+            kx, ky = {"smooth": (red.smooth, red.smooth), "dx": (red.deriv, red.smooth),
+                      "dy": (red.smooth, red.deriv)}[kind]
+            dst = workspace(f"reduced_c{n}", (na, nb), grow=True)
+            coefficients.append(correlate_separable(p, kx, ky, cv2.BORDER_REPLICATE,
+                                                    dst=dst))
+    for coef, out in zip(coefficients, outs, strict=True):
+        _filters.upsample_columns(coef, rc, rc, red.weights, u, acc)
         _filters.upsample_rows(u, lo, a0 + rc + 2, red.weights, out)
 
 
