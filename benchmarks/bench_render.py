@@ -26,6 +26,8 @@ from scenes.render import render
 #: Frames of the cold-cache run (16: the whole benchmark stays under a minute on a
 #: shared two-core machine; 48 took 40-50 s alone).
 COLD_FRAMES = 16
+#: The issue's bound on one default table1 frame with all ground truth, seconds.
+FRAME_TARGET_S = 0.6
 #: The timing key of the peer pass (see scenes.render.render's ``timings``).
 PEER = "pass: left colour, multisampled"
 
@@ -79,6 +81,8 @@ def main() -> None:
         for name, seconds in steps.items():
             print(row(f"  {name}", seconds, peer))
     dense, bare, rocks = _clutter_cost(7)
+    print(row("target: one default table1 frame", dense, FRAME_TARGET_S,
+              f"against {FRAME_TARGET_S:g} s (median of 7)", target=1.0))
     print("render: table1 frame at the default clutter against bare ground (median of 7, "
           "interleaved)")
     print(row("table1 frame, clutter=0 (peer)", bare))

@@ -28,6 +28,12 @@ PHOTO_PAIRS = (("camera", "astronaut", 0), ("coffee", "chelsea", 1),
                ("astronaut", "rocket", 2))
 #: Noise draws over which each photo pair's coverage margin over SGBM is summarised.
 NOISE_SEEDS = tuple(range(10))
+#: Interleaved repeats on the rendered pair, the target's (the machine is shared).
+RENDERED_REPEAT = 11
+#: stereo_match's quality on the rendered pair when this round of speed work began
+#: (commit 66e95fe); the target holds the time with these or better.
+TODAY_BAD2 = 0.00129
+TODAY_COVERAGE = 0.9402
 
 
 def _photo_pair(background: str, foreground: str, seed: int):
@@ -78,6 +84,7 @@ def _compare(title: str, left, right, gt, gv, n_disp: int, *, gamma: float = 1.0
         print(row(name, float(np.median(times[name])), t_ref,
                   f"bad-2 {m.bad2:.4f}  coverage {m.coverage:.3f}  mae {m.mae:.3f} px"))
     return {"ratio": float(np.median(times[ours])) / t_ref, "ours": scores[ours],
+            "seconds": float(np.median(times[ours])), "sgbm_seconds": t_ref,
             "fine": scores[fine], "sgbm": scores[methods[0][0]],
             "bm": scores[methods[1][0]]}
 
@@ -91,11 +98,15 @@ def main() -> None:
     from scenes.families import family_specs
 
     frame = frame_cache().get(family_specs("table1", 1, seed=99)[0])
-    r = _compare("stereo: rendered 750x500 table1 pair, disparities 0-128, medians of 5 runs",
-                 frame.left, frame.right, frame.disparity, frame.valid, 128, gamma=2.2)
+    r = _compare(f"stereo: rendered 750x500 table1 pair, disparities 0-128, medians of "
+                 f"{RENDERED_REPEAT} runs", frame.left, frame.right, frame.disparity,
+                 frame.valid, 128, gamma=2.2, repeat=RENDERED_REPEAT)
     o, f = r["ours"], r["fine"]
-    print(f"  target: time {r['ratio']:.2f}x SGBM <= 1.5x: {_verdict(r['ratio'] <= 1.5)}; "
-          f"bad-2 {o.bad2:.5f} <= {f.bad2:.5f} and coverage {o.coverage:.4f} >= "
+    quality = o.bad2 <= TODAY_BAD2 and o.coverage >= TODAY_COVERAGE
+    print(row("target: stereo_match against cv2.StereoSGBM", r["seconds"], r["sgbm_seconds"],
+              f"bad-2 {o.bad2:.5f} (<= {TODAY_BAD2}) and coverage {o.coverage:.4f} (>= "
+              f"{TODAY_COVERAGE}): {_verdict(quality)}", target=1.0))
+    print(f"  bad-2 {o.bad2:.5f} <= {f.bad2:.5f} and coverage {o.coverage:.4f} >= "
           f"{f.coverage:.4f} (7x7 alone): "
           f"{_verdict(o.bad2 <= f.bad2 and o.coverage >= f.coverage)}")
     for background, foreground, seed in PHOTO_PAIRS:

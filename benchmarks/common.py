@@ -47,18 +47,22 @@ def interleaved_times(fns: dict[str, Callable[[], object]], repeat: int = 9,
 
 
 def row(name: str, seconds: float, ref: float | None = None, extra: str = "", *,
-        target: float | None = None) -> str:
+        target: float | None = None, unit: str = "s") -> str:
     """One result line: absolute time, ratio to the peer ``ref`` (seconds, measured in
     the same run) when given, and free text. With ``target`` the row is one of the
-    issue's targets, ``seconds / ref <= target``, and says whether it is met. The row is
-    also appended to :data:`RESULTS`."""
+    issue's targets, ``seconds / ref <= target``, and says whether it is met. A row of
+    another quantity gives its ``unit`` (``"MB"``: ``seconds`` and ``ref`` are then
+    megabytes). The row is also appended to :data:`RESULTS`."""
     ratio = f"{seconds / ref:6.2f}x" if ref else "       "
     record = {"bench": CURRENT["bench"], "name": name.strip(), "seconds": seconds,
               "ref_seconds": ref, "ratio": seconds / ref if ref else None,
               "extra": extra.strip()}
+    if unit != "s":
+        record["unit"] = unit
     if target is not None:
         met = bool(ref) and seconds / ref <= target
         record.update(target=target, met=met)
         extra = f"target <= {target:g}x: {'met' if met else 'NOT MET'}  {extra}"
     RESULTS.append(record)
-    return f"  {name:<44} {seconds * 1e3:9.1f} ms  {ratio}  {extra}"
+    value = f"{seconds * 1e3:9.1f} ms" if unit == "s" else f"{seconds:9.1f} {unit}"
+    return f"  {name:<44} {value}  {ratio}  {extra}"
