@@ -695,6 +695,56 @@ def order_stats(bits, mask, use_mask, rank, hist):
     return key_lo, _next_key(bits, mask, use_mask, utop)
 
 
+#: :func:`order_stats_bracket` samples every this many values ...
+_SAMPLE_STRIDE = 16
+#: ... and brackets the rank by this many binomial standard deviations of the sample.
+_SAMPLE_SDS = 4.0
+
+
+@numba.njit(**_JIT)
+def order_stats_bracket(bits, rank, hist, buf):
+    """:func:`order_stats` (no mask) in one pass over the values after a look at a
+    sample; ``(True, key_lo, key_hi)``, or ``(False, 0, 0)`` when the bracket missed
+    (the caller then runs :func:`order_stats`, which is always exact).
+
+    Every ``_SAMPLE_STRIDE``-th value's top 16 key bits are histogrammed (``hist``,
+    65536 int32 scratch); the bins holding the sample's ranks ``rank m / n`` plus and
+    minus ``_SAMPLE_SDS`` binomial standard deviations give a bracket of keys (open at
+    the sample's ends). One pass
+    over all values then counts those below it and gathers the keys inside it into
+    ``buf`` (int64 scratch; more than it holds is a miss), and the two order statistics
+    are taken from the sorted gathered keys when both lie inside. Exact whenever it
+    answers: the keys order the floats exactly.
+    """
+    n = bits.size
+    m = (n + _SAMPLE_STRIDE - 1) // _SAMPLE_STRIDE
+    hist[:] = 0
+    for i in range(m):
+        hist[_key(bits[i * _SAMPLE_STRIDE]) >> 16] += 1
+    p = (rank + 0.5) / n
+    spread = _SAMPLE_SDS * math.sqrt(m * p * (1.0 - p)) + 8.0
+    r_lo = max(int(rank * m / n - spread), 0)
+    r_hi = min(int(rank * m / n + spread), m - 1)
+    b_lo, _ = _rank_bin(hist, r_lo)
+    b_hi, _ = _rank_bin(hist, r_hi)
+    # At the sample's ends the bracket is open: the values' own extremes may lie past
+    # the sample's.
+    k_lo = np.int64(b_lo) << 16 if r_lo > 0 else np.int64(0)
+    k_hi = ((np.int64(b_hi) + 1) << 16) - 1 if r_hi < m - 1 else np.int64(0xFFFFFFFF)
+    cap = buf.size - 1
+    below = 0
+    inside = 0
+    for i in range(n):
+        k = _key(bits[i])
+        below += k < k_lo
+        buf[min(inside, cap)] = k
+        inside += (k >= k_lo) & (k <= k_hi)
+    if inside > cap or below > rank or rank + 1 >= below + inside:
+        return False, np.int64(0), np.int64(0)
+    got = np.sort(buf[:inside])
+    return True, got[rank - below], got[rank - below + 1]
+
+
 def key_to_float(key: int) -> np.float32:
     """The float32 value of an :func:`order_stats` key."""
     k = int(key)

@@ -18,6 +18,9 @@ from rangescale._validate import (
 )
 from rangescale.scale import ScaleBank, ScaleMap, as_bank, bank_responses, hypot, workspace
 
+#: Maps of at least this many values take their quantile by a sampled bracket
+#: (:func:`rangescale._kernels.order_stats_bracket`); smaller ones by the radix select.
+_BRACKET_MIN = 1 << 16
 #: Default adaptive rule (MATLAB's ``edge(I, 'canny')``): the high threshold is this
 #: quantile of the normalised gradient magnitude, the low one ``LOW_RATIO`` times it.
 HIGH_QUANTILE = 0.7
@@ -197,9 +200,15 @@ def _quantile(values: NDArray, q: float, mask: NDArray[np.bool_] | None = None) 
     lo = min(int(np.floor(virtual)), n - 1)
     if values.dtype == np.float32:
         hist = workspace("quantile_hist", (65536,), np.int32)
-        k_lo, k_hi = _compiled.order_stats(values.reshape(-1).view(np.uint32),
-                                           np.ones(1, bool) if m is None else m,
-                                           m is not None, lo, hist)
+        bits = values.reshape(-1).view(np.uint32)
+        # A large unmasked map: one pass after a sample (falls back when it misses).
+        found = False
+        if m is None and n >= _BRACKET_MIN and lo + 1 < n:
+            buf = workspace("quantile_bracket", (n // 8 + 1,), np.int64)
+            found, k_lo, k_hi = _compiled.order_stats_bracket(bits, lo, hist, buf)
+        if not found:
+            k_lo, k_hi = _compiled.order_stats(bits, np.ones(1, bool) if m is None else m,
+                                               m is not None, lo, hist)
         v_lo, v_hi = _compiled.key_to_float(k_lo), _compiled.key_to_float(k_hi)
     else:
         region = values.reshape(-1) if m is None else values.reshape(-1)[m]

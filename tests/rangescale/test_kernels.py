@@ -205,3 +205,34 @@ def test_fused_clamp_and_log_index_equal_the_separate_passes(bank):
     np.testing.assert_array_equal(zf, zf_ref)
     np.testing.assert_array_equal(need, need_ref)
     assert not need[:, :5].all() and need.any(axis=1).all()
+
+
+@pytest.mark.parametrize("kind", ["smooth", "zeros", "ties", "constant", "two-valued"])
+def test_sampled_quantile_bracket_is_exact_or_falls_back(kind):
+    # Large maps take the quantile from one pass after a sample; whether the bracket
+    # holds the rank or not (all values equal, a few values), the result is numpy's.
+    rng = np.random.default_rng(8)
+    v = {"smooth": np.abs(rng.standard_normal((300, 260))) ** 3,
+         "zeros": np.where(rng.random((300, 260)) < 0.8, 0.0, rng.random((300, 260))),
+         "ties": rng.integers(0, 5, (300, 260)).astype(float),
+         "constant": np.full((300, 260), 0.25),
+         "two-valued": np.where(rng.random((300, 260)) < 0.7, 0.1, 0.9)}[kind]
+    v = v.astype(np.float32)
+    assert v.size >= 1 << 16  # large enough for the sampled path
+    hist, buf = np.empty(65536, np.int32), np.empty(v.size // 8 + 1, np.int64)
+    bits = v.reshape(-1).view(np.uint32)
+    answered = 0
+    for q in (0.0, 0.05, 0.5, 0.7, 0.93, 1.0):
+        assert _quantile(v, q) == float(np.quantile(v, q)), q
+        rank = min(int(np.floor((v.size - 1) * q)), v.size - 2)
+        found, k_lo, k_hi = K.order_stats_bracket(bits, rank, hist, buf)
+        if found:
+            answered += 1
+            srt = np.sort(v.reshape(-1))
+            assert (K.key_to_float(k_lo), K.key_to_float(k_hi)) == (srt[rank], srt[rank + 1])
+    # The bracket answers smooth data (its ends open); a constant map holds every value
+    # in one bin, more than the bracket may gather, and falls back every time.
+    if kind == "smooth":
+        assert answered == 6
+    elif kind == "constant":
+        assert answered == 0
