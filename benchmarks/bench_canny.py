@@ -109,7 +109,7 @@ def _stages(img, sig, bank, peer: float, title: str) -> None:
             ("filters on needed rows", "filters", f"rows per level {levels}"),
             ("interpolation, 2 kinds (compiled)", "interpolate", ""),
             ("gradient magnitude (compiled)", "magnitude", ""),
-            ("quantile threshold (radix histogram)", "quantile", ""),
+            ("quantile threshold (sampled bracket)", "quantile", ""),
             ("non-maximum suppression + thresholds", "nms", ""),
             ("hysteresis (weak components)", "hysteresis", "")):
         print(row(f"  {name}", t[key], peer, extra))
