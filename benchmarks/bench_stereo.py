@@ -32,8 +32,8 @@ NOISE_SEEDS = tuple(range(10))
 RENDERED_REPEAT = 11
 #: stereo_match's quality on the rendered pair when this round of speed work began
 #: (commit 66e95fe); the target holds the time with these or better.
-TODAY_BAD2 = 0.00129
-TODAY_COVERAGE = 0.9402
+TODAY_BAD2 = 0.001288421486626185
+TODAY_COVERAGE = 0.9401633153296945
 
 
 def _photo_pair(background: str, foreground: str, seed: int):
@@ -104,8 +104,8 @@ def main() -> None:
     o, f = r["ours"], r["fine"]
     quality = o.bad2 <= TODAY_BAD2 and o.coverage >= TODAY_COVERAGE
     print(row("target: stereo_match against cv2.StereoSGBM", r["seconds"], r["sgbm_seconds"],
-              f"bad-2 {o.bad2:.5f} (<= {TODAY_BAD2}) and coverage {o.coverage:.4f} (>= "
-              f"{TODAY_COVERAGE}): {_verdict(quality)}", target=1.0))
+              f"bad-2 {o.bad2:.5f} (<= {TODAY_BAD2:.5f}) and coverage {o.coverage:.4f} (>= "
+              f"{TODAY_COVERAGE:.4f}): {_verdict(quality)}", target=1.0, holds=quality))
     print(f"  bad-2 {o.bad2:.5f} <= {f.bad2:.5f} and coverage {o.coverage:.4f} >= "
           f"{f.coverage:.4f} (7x7 alone): "
           f"{_verdict(o.bad2 <= f.bad2 and o.coverage >= f.coverage)}")

@@ -47,10 +47,11 @@ def interleaved_times(fns: dict[str, Callable[[], object]], repeat: int = 9,
 
 
 def row(name: str, seconds: float, ref: float | None = None, extra: str = "", *,
-        target: float | None = None, unit: str = "s") -> str:
+        target: float | None = None, unit: str = "s", holds: bool = True) -> str:
     """One result line: absolute time, ratio to the peer ``ref`` (seconds, measured in
     the same run) when given, and free text. With ``target`` the row is one of the
-    issue's targets, ``seconds / ref <= target``, and says whether it is met. A row of
+    issue's targets, ``seconds / ref <= target`` (and ``holds``, the target's other
+    conditions), and says whether it is met. A row of
     another quantity gives its ``unit`` (``"MB"``: ``seconds`` and ``ref`` are then
     megabytes). The row is also appended to :data:`RESULTS`."""
     ratio = f"{seconds / ref:6.2f}x" if ref else "       "
@@ -60,7 +61,7 @@ def row(name: str, seconds: float, ref: float | None = None, extra: str = "", *,
     if unit != "s":
         record["unit"] = unit
     if target is not None:
-        met = bool(ref) and seconds / ref <= target
+        met = bool(ref) and seconds / ref <= target and holds
         record.update(target=target, met=met)
         extra = f"target <= {target:g}x: {'met' if met else 'NOT MET'}  {extra}"
     RESULTS.append(record)

@@ -461,8 +461,23 @@ class _Measured:
 
     def __call__(self, job: TaskJob) -> dict:
         out = self.task(job)
-        out["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+        out["peak_rss_mb"] = peak_rss_mb()
         return out
+
+
+def peak_rss_mb() -> float:
+    """This process's peak resident memory in MB: Linux's ``VmHWM``, which starts afresh
+    at ``exec``. ``ru_maxrss`` (the fallback elsewhere) keeps the peak from before it, so
+    a spawned worker reported the memory of the process that started it (a worker of a
+    600 MB parent read 820 MB on a 6-frame run)."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
 #: The task function of each experiment kind.
