@@ -98,7 +98,9 @@ def _logf(x):
     can differ in the last bit). Exponent and mantissa by bit operations, the polynomial
     by explicit FMAs, so that it still vectorises."""
     i = _bits(x)
-    e = np.float32((i >> 23) - 127)
+    # The exponent as a float without an integer conversion (AVX2 has none for the
+    # int64 numba widens to, which kept the loop scalar): 2**23 + e' by its bits, exactly.
+    e = _from_bits((i >> 23) | np.int32(0x4B000000)) - np.float32(8388735.0)
     m = _from_bits((i & np.int32(0x007FFFFF)) | np.int32(0x3F800000))  # in [1, 2)
     big = m > _SQRT2
     m = m * _HALF if big else m
@@ -141,6 +143,63 @@ def exp_scale(k, sigma0, log_ratio, out):
     o = out.reshape(-1)
     for p in range(a.size):
         o[p] = np.float32(sigma0 * math.exp(a[p] * log_ratio))
+
+
+@numba.njit(error_model="numpy", **_JIT)
+def lindeberg_select(stack, slot, coef, sigma0, log_ratio, lo, hi, out):
+    """Lindeberg's scale per pixel from the bank's level responses, with the bits of the
+    numpy formulas it replaced (:func:`rangescale.lindeberg_scale`).
+
+    ``stack`` (2, S, H, W) float32 holds ``dx``, ``dy`` per level at ``slot[n]``;
+    ``coef[n]`` (float32) scales level ``n``'s ``gx**2 + gy**2`` into its strength
+    ``E[n]``. Per pixel: the first level of largest ``E`` (``np.argmax``), ``k`` that level
+    kept one from the ends, ``c = (E[k-1] - 2 E[k]) + E[k+1]``, and where ``c < 0`` the
+    vertex ``z = clip((E[k-1] - E[k+1]) / (2 c), -1, 1)`` (float32), else the best level's
+    offset from ``k``; then ``out = clip(float32(sigma0 exp((k + z) log_ratio)), lo, hi)``
+    with ``k + z`` in float64 and the C library's ``exp``.
+    """
+    levels = slot.size
+    h, w = out.shape
+    e = np.empty((levels, w), np.float32)
+    best = np.empty(w, np.float32)  # level indices, exact in float32: selects stay wide
+    top = np.empty(w, np.float32)
+    x = np.empty(w, np.float64)
+    two = np.float32(2.0)
+    kmax = np.float32(levels - 2)
+    for i in range(h):
+        for n in range(levels):
+            gx = stack[0, slot[n], i]
+            gy = stack[1, slot[n], i]
+            en = e[n]
+            c = coef[n]
+            for j in range(w):
+                en[j] = c * (gx[j] * gx[j] + gy[j] * gy[j])
+        e_first = e[0]
+        for j in range(w):
+            best[j] = _F0
+            top[j] = e_first[j]
+        for n in range(1, levels):
+            en = e[n]
+            fn = np.float32(n)
+            for j in range(w):
+                up = en[j] > top[j]
+                best[j] = fn if up else best[j]
+                top[j] = en[j] if up else top[j]
+        for j in range(w):
+            b = best[j]
+            k = min(max(b, _F1), kmax)
+            ik = np.int64(np.int32(k))
+            em = e[ik - 1, j]
+            e0 = e[ik, j]
+            ep = e[ik + 1, j]
+            curvature = (em - two * e0) + ep
+            concave = curvature < _F0
+            z = min(max((em - ep) / (two * curvature), -_F1), _F1)
+            x[j] = np.float64(k) + np.float64(z if concave else b - k)
+        o = out[i]
+        for j in range(w):
+            s = np.float32(sigma0 * math.exp(x[j] * log_ratio))
+            o[j] = min(max(s, lo), hi)
 
 
 # --- the scale bank ----------------------------------------------------------------------
@@ -216,6 +275,39 @@ def snap_log_index(zf, levels, need):
             k = min(max(s, _F1), top)
             d = z - k
             kk = np.int64(k)
+            bits |= (np.int64(_weight(d, -1) != _F0) << (kk - 1)) | \
+                (np.int64(_weight(d, 0) != _F0) << kk) | \
+                (np.int64(_weight(d, 1) != _F0) << (kk + 1))
+        for n in range(levels):
+            need[n, i] = (bits >> n) & 1
+
+
+@numba.njit(**_JIT)
+def clamp_log_index(sigma, lo, hi, sigma0, log_ratio, levels, clamped, zf, need):
+    """``np.clip``, :func:`log_ratio_of` and :func:`snap_log_index` in one pass, with the
+    same bits: ``clamped = min(max(sigma, lo), hi)``, ``zf`` its snapped log index and
+    ``need`` (levels, H) the rows where each level weighs on some pixel. ``sigma``
+    (H, W) float32 must be finite."""
+    h, w = sigma.shape
+    top = np.float32(levels - 2)
+    for i in range(h):
+        s = sigma[i]
+        c = clamped[i]
+        zr = zf[i]
+        for j in range(w):
+            v = min(max(s[j], lo), hi)
+            c[j] = v
+            z = _logf(v / sigma0) / log_ratio
+            r = np.rint(z)
+            zr[j] = r if np.abs(z - r) < _SNAP else z
+        bits = np.int64(0)  # the levels weighing on some pixel of the row
+        for j in range(w):
+            z = zr[j]
+            k = min(max(np.rint(z), _F1), top)
+            d = z - k
+            # k through int32: AVX2 converts floats to int32 only, and a scalar
+            # conversion to numba's int64 would keep the loop from vectorising.
+            kk = np.int64(np.int32(k))
             bits |= (np.int64(_weight(d, -1) != _F0) << (kk - 1)) | \
                 (np.int64(_weight(d, 0) != _F0) << kk) | \
                 (np.int64(_weight(d, 1) != _F0) << (kk + 1))
@@ -601,6 +693,56 @@ def order_stats(bits, mask, use_mask, rank, hist):
     if not has_next:
         return key_lo, key_lo
     return key_lo, _next_key(bits, mask, use_mask, utop)
+
+
+#: :func:`order_stats_bracket` samples every this many values ...
+_SAMPLE_STRIDE = 16
+#: ... and brackets the rank by this many binomial standard deviations of the sample.
+_SAMPLE_SDS = 4.0
+
+
+@numba.njit(**_JIT)
+def order_stats_bracket(bits, rank, hist, buf):
+    """:func:`order_stats` (no mask) in one pass over the values after a look at a
+    sample; ``(True, key_lo, key_hi)``, or ``(False, 0, 0)`` when the bracket missed
+    (the caller then runs :func:`order_stats`, which is always exact).
+
+    Every ``_SAMPLE_STRIDE``-th value's top 16 key bits are histogrammed (``hist``,
+    65536 int32 scratch); the bins holding the sample's ranks ``rank m / n`` plus and
+    minus ``_SAMPLE_SDS`` binomial standard deviations give a bracket of keys (open at
+    the sample's ends). One pass
+    over all values then counts those below it and gathers the keys inside it into
+    ``buf`` (int64 scratch; more than it holds is a miss), and the two order statistics
+    are taken from the sorted gathered keys when both lie inside. Exact whenever it
+    answers: the keys order the floats exactly.
+    """
+    n = bits.size
+    m = (n + _SAMPLE_STRIDE - 1) // _SAMPLE_STRIDE
+    hist[:] = 0
+    for i in range(m):
+        hist[_key(bits[i * _SAMPLE_STRIDE]) >> 16] += 1
+    p = (rank + 0.5) / n
+    spread = _SAMPLE_SDS * math.sqrt(m * p * (1.0 - p)) + 8.0
+    r_lo = max(int(rank * m / n - spread), 0)
+    r_hi = min(int(rank * m / n + spread), m - 1)
+    b_lo, _ = _rank_bin(hist, r_lo)
+    b_hi, _ = _rank_bin(hist, r_hi)
+    # At the sample's ends the bracket is open: the values' own extremes may lie past
+    # the sample's.
+    k_lo = np.int64(b_lo) << 16 if r_lo > 0 else np.int64(0)
+    k_hi = ((np.int64(b_hi) + 1) << 16) - 1 if r_hi < m - 1 else np.int64(0xFFFFFFFF)
+    cap = buf.size - 1
+    below = 0
+    inside = 0
+    for i in range(n):
+        k = _key(bits[i])
+        below += k < k_lo
+        buf[min(inside, cap)] = k
+        inside += (k >= k_lo) & (k <= k_hi)
+    if inside > cap or below > rank or rank + 1 >= below + inside:
+        return False, np.int64(0), np.int64(0)
+    got = np.sort(buf[:inside])
+    return True, got[rank - below], got[rank - below + 1]
 
 
 def key_to_float(key: int) -> np.float32:
