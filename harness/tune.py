@@ -63,6 +63,7 @@ import itertools
 import json
 import math
 import re
+import sys
 import time
 import tomllib
 from collections.abc import Mapping, Sequence
@@ -497,6 +498,9 @@ def tune(experiment: str | Path, grid_path: str | Path, *, seeds: str, out: str 
         history.append({"grid": grid.to_dict(), "extended": wider[1] if wider else []})
         if wider is None:
             break
+        if not quiet:  # a round that widens is minutes long: say why it runs
+            print(f"round {len(history)}: choice on the grid's edge ({'; '.join(wider[1])}); "
+                  "widened", file=sys.stderr)
         grid = wider[0]
     else:
         raise TuneFailed(f"the choice still lies on the grid's edge after {MAX_ROUNDS} "

@@ -128,9 +128,11 @@ def main() -> int:
                        "25 % (ignores the false-positive bound)"),
         "first_rule_choice": first,
         "levels": list(LEVELS), "seeds": SEEDS, "methods": list(METHODS),
-        "grid": GRID, "per_level": per.reset_index().to_dict("records"),
+        "grid": GRID,  # a level with no row in the regime has no mean (null, valid JSON)
+        "per_level": [{k: (None if isinstance(v, float) and v != v else v) for k, v in r.items()}
+                      for r in per.reset_index().to_dict("records")],
         "git_revision": code["git_revision"], "code_digest": code["digest"],
-        "uncommitted_changes": code["uncommitted_changes"]}, indent=1) + "\n")
+        "uncommitted_changes": code["uncommitted_changes"]}, indent=1, allow_nan=False) + "\n")
     print(per.to_string())
     print(f"chosen clutter k = {chosen:g} (the first rule's: {first:g}; record: "
           f"{OUT / 'choice.json'})")

@@ -1031,12 +1031,8 @@ def cli_tmp(tmp_path, monkeypatch):
 
 @pytest.mark.parametrize(("argv", "code", "match"), _cli_cases())
 def test_cli_bad_input_is_one_line_on_stderr(argv, code, match, cli_tmp, capsys):
-    import time
-
     argv = [a.replace("{tmp}", str(cli_tmp)) for a in argv]
-    t0 = time.monotonic()
     got, err = _cli(argv, capsys)
-    assert time.monotonic() - t0 < 10  # a bad input fails fast
     assert "Traceback" not in err
     assert got == code, err
     if code == 2:

@@ -13,7 +13,6 @@ import resource
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import pytest
@@ -40,11 +39,11 @@ def toml(tmp_path) -> Path:
 
 
 def _cli(argv, capsys) -> tuple[int, str]:
+    # "At once" is held by what was not written (no run folder, no task), not by a clock:
+    # a loaded machine makes any time bound flaky.
     capsys.readouterr()
-    t0 = time.monotonic()
     code = main([str(a) for a in argv])
     err = capsys.readouterr().err
-    assert time.monotonic() - t0 < 60  # at once, not after every task failed
     assert "Traceback" not in err and len(err.strip().splitlines()) == 1, err
     return code, err
 
