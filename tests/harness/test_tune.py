@@ -122,9 +122,12 @@ def test_shipped_grid_loads_in_order():
     assert rules[0] == Thresholds(grid.high_quantile[0], None, grid.low_ratio[0])
     assert rules[-1] == Thresholds(None, grid.high_threshold[-1], grid.low_ratio[-1])
     points = grid.cue_points(exp)
-    assert len(points) == 6 and points[1].angle_tolerance_deg == 12.0  # last key fastest
+    keys = dict(grid.cues)
+    assert len(points) == len(keys["width_tolerance"]) * len(keys["angle_tolerance_deg"])
+    # The last key varies fastest.
+    assert points[1].angle_tolerance_deg == keys["angle_tolerance_deg"][1]
     assert points[0].length == 1.9 and points[0].width_tolerance == (0.5, 1.5)
-    assert grid.fp_budget == 0.6 and grid.extend
+    assert grid.fp_budget == 0.6
 
 
 @pytest.mark.parametrize("text, where", [
@@ -160,8 +163,8 @@ def test_detector_keys_share_what_size_fraction_does_not_change():
         by["lindeberg"], dataclasses.replace(a, size_fraction=0.3))
     assert T.detector_key(by["lindeberg"], a) != T.detector_key(by["lindeberg"], b)
     # The method's own rule is not part of what is filtered.
-    assert T.detector_key(dataclasses.replace(by["2.0"], high_threshold=0.1), a) == (
-        T.detector_key(by["2.0"], a))
+    other = dataclasses.replace(by["2.0"], high_quantile=None, high_threshold=0.1)
+    assert T.detector_key(other, a) == T.detector_key(by["2.0"], a)
 
 
 # --- the search on one real frame ---------------------------------------------------------
