@@ -156,3 +156,18 @@ def test_corners_take_a_scale_map_as_canny_does():
     a, b = rs.foerstner(img, scale), rs.foerstner(img, scale.sigma)
     assert np.array_equal(a.w, b.w) and np.array_equal(a.q, b.q)
     assert np.array_equal(rs.detect_corners(img, scale).xy, rs.detect_corners(img, 2.0).xy)
+
+
+@pytest.mark.parametrize("power", [-55, 40])
+def test_lindeberg_detector_does_not_depend_on_the_image_magnitude(power):
+    # Filtered at a power-of-two scale near 1, as detect_edges is: the same edges, and
+    # magnitudes scaled by exactly the image's factor.
+    from rangescale.detectors import lindeberg
+
+    rng = np.random.default_rng(5)
+    img = ndi.gaussian_filter(rng.random((60, 90)), 1.5).astype(np.float32)
+    ones = np.ones(img.shape, np.float32)
+    a = lindeberg(img, ones, fx=700.0)
+    b = lindeberg(img * np.float32(2.0**power), ones, fx=700.0)
+    assert a.edges.any() and np.array_equal(a.edges, b.edges)
+    assert np.array_equal(b.magnitude, a.magnitude * np.float32(2.0**power))
