@@ -92,6 +92,24 @@ def unit_factor(*images: NDArray[np.float32]) -> float:
     return math.ldexp(1.0, -math.frexp(peak)[1])
 
 
+
+def at_unit(*images: NDArray[np.float32]) -> tuple:
+    """``(unit, *scaled)``: :func:`unit_factor` of ``images`` and each image multiplied by
+    it (exact; the same arrays when it is 1), for a detector to filter near unit
+    magnitude and scale its results back by ``1 / unit``.
+
+    Examples
+    --------
+    >>> unit, scaled = at_unit(np.full((2, 2), 1e-6, np.float32))
+    >>> unit == 2.0**19 and float(scaled[0, 0]) == float(np.float32(1e-6) * np.float32(2.0**19))
+    True
+    """
+    unit = unit_factor(*images)
+    if unit == 1.0:
+        return (unit, *images)
+    factor = np.float32(unit)
+    return (unit, *(a * factor for a in images))
+
 def check_bool(value, name: str) -> bool:
     """``value`` as a bool if it is one (Python's or numpy's), else a ``TypeError``
     naming the argument: ``"no"`` or ``1`` are not booleans (``bool("no")`` is True)."""

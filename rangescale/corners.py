@@ -15,10 +15,10 @@ from skimage.feature import peak_local_max
 from rangescale._validate import (
     as_image,
     as_sigma,
+    at_unit,
     border_code,
     check_sigma,
     positive,
-    unit_factor,
 )
 from rangescale.camera import _integer
 from rangescale.scale import ScaleBank, as_bank, filter_at
@@ -140,9 +140,7 @@ def foerstner(image: ArrayLike, sigma: float | ArrayLike = 1.0, *,
     sig = as_sigma(sigma, img.shape)
     # At a power-of-two scale near 1 (exact): `w` grows with the image's square, so the
     # floor on tr N below and float32's range would otherwise depend on its magnitude.
-    unit = unit_factor(img)
-    if unit != 1.0:
-        img = img * np.float32(unit)
+    unit, img = at_unit(img)
     if bank is not None and not isinstance(bank, ScaleBank):
         raise TypeError(f"`bank` must be a ScaleBank, got {type(bank).__name__}")
     if not isinstance(mode, str):

@@ -21,7 +21,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
-from rangescale._validate import as_image, border_code, dtype_max, positive, unit_factor
+from rangescale._validate import as_image, at_unit, border_code, dtype_max, positive
 from rangescale.baselines import baseline_edges
 from rangescale.edges import (
     HIGH_QUANTILE,
@@ -123,9 +123,7 @@ def lindeberg(image, range_m, *, fx: float, bank: ScaleBank | None = None,
         None, rule.get("high_threshold"), False, rule.get("high_quantile", HIGH_QUANTILE),
         rule["low_ratio"])
     img = as_image(image)
-    unit = unit_factor(img)  # as in detect_edges: filtered near unit magnitude
-    if unit != 1.0:
-        img = img * np.float32(unit)
+    unit, img = at_unit(img)  # as in detect_edges: filtered near unit magnitude
     border = border_code("nearest")
     # The scale selection and the edges use the same level responses: filtered once.
     sigma, levels = _select(img, bank, 0.5, border)

@@ -12,11 +12,11 @@ from rangescale._validate import (
     as_image,
     as_mask,
     as_sigma,
+    at_unit,
     border_code,
     check_bool,
     dtype_max,
     positive,
-    unit_factor,
 )
 from rangescale.scale import ScaleBank, ScaleMap, as_bank, bank_responses, hypot, workspace
 
@@ -355,9 +355,7 @@ def detect_edges(image: ArrayLike, sigma: float | ArrayLike | ScaleMap = 1.0,
                           low_ratio)
     # Filtered at a power-of-two scale near 1 (exact), so that neither float32's range
     # nor the kernels' floors depend on the image's magnitude; results are scaled back.
-    unit = unit_factor(img)
-    if unit != 1.0:
-        img = img * np.float32(unit)
+    unit, img = at_unit(img)
     if not use_quantiles:
         scale = dtype_max(image) / unit
         low_threshold = None if low_threshold is None else low_threshold / scale

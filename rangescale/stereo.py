@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from rangescale import _stereo_kernels as _kernels
-from rangescale._validate import as_image, check_bool, check_choice, positive, unit_factor
+from rangescale._validate import as_image, at_unit, check_bool, check_choice, positive
 from rangescale.camera import StereoRig, _bool_array, _integer, _real_array, range_from_disparity
 from rangescale.scale import laplacian_of_gaussian
 
@@ -345,9 +345,7 @@ def stereo_match(left: ArrayLike, right: ArrayLike, max_disparity: int, *, windo
 
     # Matched at a power-of-two scale near 1 (one factor for both images; exact), so that
     # float32's range and the floors of the tests do not depend on the images' magnitude.
-    unit = unit_factor(lf, rf)
-    if unit != 1.0:
-        lf, rf = lf * np.float32(unit), rf * np.float32(unit)
+    unit, lf, rf = at_unit(lf, rf)
     L, R = _log(lf, log_sigma), _log(rf, log_sigma)
     noise = _noise_sd(lf)
     gain = _log_gain(log_sigma)
